@@ -1,0 +1,20 @@
+"""Constants of the experiment (paper section IV, V; DESIGN.md section 4-5)."""
+
+from __future__ import annotations
+
+#: The four social actions, in the order of the network's outputs and the logs (paper V-A).
+ACTIONS: tuple[str, ...] = ("wait", "look", "wave", "handshake")
+WAIT, LOOK, WAVE, HANDSHAKE = 0, 1, 2, 3
+N_ACTIONS = len(ACTIONS)
+
+#: Frames per state: the 8 most recent frames of each modality (paper IV).
+FRAMES = 8
+#: Camera frame size, rows x columns (320x240 images).
+HEIGHT, WIDTH = 240, 320
+#: Network input: a 198x198 crop of the frame (paper IV).
+CROP = 198
+#: Trunk output grid: L = 7 x 7 = 49 feature vectors a_l of D = 256 (eq. 6).
+GRID = 7
+MODALITIES: tuple[str, ...] = ("gray", "depth")
+#: Depth values are millimetres, 0 = no reading.
+DEFAULT_DEPTH_MAX_MM = 4000
