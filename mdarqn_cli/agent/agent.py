@@ -1,0 +1,209 @@
+"""The dual-stream agent: one independently trained stream per modality, fused Q-values (paper IV, V-D).
+
+Files: `save_weights(prefix, which)` writes one safetensors file per stream, f"{prefix}_{stream}.safetensors",
+holding that stream's online (or target) network state_dict, with the model settings as string metadata;
+`load_weights` checks them. `full_state()` is everything for a bit-exact resume (online, target,
+optimizer buffers, update counters) as one flat {name: tensor} dict for `safetensors.torch.save_file`,
+keyed "<stream>.<learner key>" (see `StreamLearner.flat_state`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from mdarqn_cli.agent.fusion import METHODS, fuse
+from mdarqn_cli.agent.learner import StreamLearner
+from mdarqn_cli.agent.networks import make_stream
+from mdarqn_cli.agent.policy import epsilon_greedy
+from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, MODALITIES
+from mdarqn_cli.data.augment import centre_box, crop_batch, to_network_input
+from mdarqn_cli.seeding import int_seed_for
+
+WEIGHTS_FORMAT = "1"
+AttentionMaps = np.ndarray | None
+
+
+@dataclass
+class Decision:
+    """One decision: the action, whether it was greedy, fused and per-stream step-8 Q, attention maps."""
+
+    action: int
+    greedy: bool
+    q_fused: np.ndarray  # float32 [4]
+    q: dict[str, np.ndarray]  # stream -> float32 [4]
+    attention: dict[str, np.ndarray | None]  # stream -> float32 [8, 7, 7] (None for MDQN)
+
+
+class DualStreamAgent:
+    """Grey and depth streams (or one of them), each a `StreamLearner`, fused for acting (paper IV).
+
+    `seed` initialises each stream's weights deterministically (stream k of MODALITIES draws from
+    `int_seed_for(seed, 0, "init", k)`, so a stream's initial weights do not depend on which others exist)
+    without touching torch's global generator.
+    """
+
+    def __init__(self, model: str = "mdarqn", attention: bool = True,
+                 streams: tuple[str, ...] | list[str] = MODALITIES, fusion: str = "sum",
+                 q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
+                 device: str = "cpu", precision: str = "fp32", seed: int = 0) -> None:
+        streams = tuple(streams)
+        if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
+            raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
+        if fusion not in METHODS:
+            raise ValueError(f"unknown fusion method {fusion!r} (expected one of {', '.join(METHODS)})")
+        self.config = dict(model=model, attention=bool(attention), streams=list(streams), fusion=fusion,
+                           q_head_relu=bool(q_head_relu), loss_steps=loss_steps, lr=float(lr),
+                           gamma=float(gamma), device=str(device), precision=precision, seed=int(seed))
+        self.streams = streams
+        self.model = model
+        self.fusion = fusion
+        self.device = torch.device(device)
+        self.learners: dict[str, StreamLearner] = {}
+        for stream in streams:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
+                net = make_stream(model, attention=attention, q_head_relu=q_head_relu)
+            self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
+                                                  precision=precision, device=device)
+
+    # --- acting and evaluation -------------------------------------------------------------------------
+
+    def _inputs(self, obs_batch: dict[str, np.ndarray], stream: str, depth_max_mm: int) -> torch.Tensor:
+        frames = obs_batch[stream]
+        b = frames.shape[0]
+        cx, cy = centre_box()
+        crops = crop_batch(frames, np.full(b, cx), np.full(b, cy), np.zeros(b, bool))
+        return torch.from_numpy(to_network_input(crops, stream, depth_max_mm)).to(self.device)
+
+    @torch.no_grad()
+    def q_values(self, obs_batch: dict[str, np.ndarray], depth_max_mm: int = DEFAULT_DEPTH_MAX_MM,
+                 batch_size: int = 32) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, AttentionMaps]]:
+        """Greedy evaluation of [B, 8, 240, 320] observations with the online networks (centre crop).
+
+        Returns (fused [B, 4], stream -> step-8 Q [B, 4], stream -> attention [B, 8, 7, 7] or None).
+        """
+        n = next(iter(obs_batch[s] for s in self.streams)).shape[0]
+        q: dict[str, list[np.ndarray]] = {s: [] for s in self.streams}
+        att: dict[str, list[np.ndarray] | None] = {s: [] for s in self.streams}
+        for lo in range(0, n, batch_size):
+            chunk = {s: obs_batch[s][lo:lo + batch_size] for s in self.streams}
+            for s in self.streams:
+                learner = self.learners[s]
+                learner.online.eval()
+                with learner.autocast():
+                    out = learner.online(self._inputs(chunk, s, depth_max_mm))
+                q[s].append(out.q[:, -1].float().cpu().numpy())
+                if out.attention is None:
+                    att[s] = None
+                elif att[s] is not None:
+                    att[s].append(out.attention.float().cpu().numpy())
+        q_np = {s: np.concatenate(v).astype(np.float32) for s, v in q.items()}
+        att_np = {s: (None if v is None else np.concatenate(v).astype(np.float32)) for s, v in att.items()}
+        q_t = {s: torch.from_numpy(v) for s, v in q_np.items()}
+        fused = fuse(q_t.get("gray"), q_t.get("depth"), self.fusion).numpy().astype(np.float32)
+        return fused, q_np, att_np
+
+    def act(self, obs: dict[str, np.ndarray], epsilon: float, rng: np.random.Generator,
+            depth_max_mm: int = DEFAULT_DEPTH_MAX_MM) -> Decision:
+        """Epsilon-greedy on the fused step-8 Q-values of one observation (uint8 gray / uint16 depth
+        [8, 240, 320]), centre crop. The networks run whatever epsilon is, so Q and attention are logged."""
+        fused, q, att = self.q_values({s: obs[s][None] for s in self.streams}, depth_max_mm)
+        action, greedy = epsilon_greedy(fused[0], epsilon, rng)
+        return Decision(action=action, greedy=greedy, q_fused=fused[0], q={s: v[0] for s, v in q.items()},
+                        attention={s: (None if v is None else v[0]) for s, v in att.items()})
+
+    # --- learning ------------------------------------------------------------------------------------
+
+    def update(self, batches: dict[str, dict[str, torch.Tensor]]) -> dict[str, dict[str, float]]:
+        """One minibatch update per stream (the same sampled experiences, each stream its own modality)."""
+        if set(batches) != set(self.streams):
+            raise ValueError(f"update: batches for {sorted(batches)}, agent streams {list(self.streams)}")
+        return {s: self.learners[s].update(batches[s]) for s in self.streams}
+
+    def sync_target(self) -> None:
+        """Copy online -> target in every stream (the update_target stage, once per day)."""
+        for learner in self.learners.values():
+            learner.sync_target()
+
+    # --- state -------------------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """{"config": settings (plain Python), "streams": {stream: StreamLearner.state_dict()}}."""
+        return {"config": dict(self.config), "streams": {s: l.state_dict() for s, l in self.learners.items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict()`'s output (the streams must match)."""
+        if set(state["streams"]) != set(self.streams):
+            found = sorted(state["streams"])
+            raise ValueError(f"agent state for streams {found}, agent has {list(self.streams)}")
+        for s, st in state["streams"].items():
+            self.learners[s].load_state_dict(st)
+
+    def _metadata(self, stream: str, which: str) -> dict[str, str]:
+        c = self.config
+        return {"format": WEIGHTS_FORMAT, "stream": stream, "which": which, "model": c["model"],
+                "attention": str(c["attention"]), "q_head_relu": str(c["q_head_relu"])}
+
+    def weights_path(self, path_prefix: str | Path, stream: str) -> Path:
+        """f"{path_prefix}_{stream}.safetensors"."""
+        return Path(f"{path_prefix}_{stream}.safetensors")
+
+    def save_weights(self, path_prefix: str | Path, which: str = "online") -> list[Path]:
+        """Write each stream's online (or target) weights to its own safetensors file; return the paths."""
+        paths = []
+        for s, learner in self.learners.items():
+            net = self._net(learner, which)
+            tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+            path = self.weights_path(path_prefix, s)
+            save_file(tensors, str(path), metadata=self._metadata(s, which))
+            paths.append(path)
+        return paths
+
+    def load_weights(self, path_prefix: str | Path, which: str = "online") -> None:
+        """Read the files `save_weights` wrote into the online (or target) networks; ValueError on a
+        missing file, another model's weights or mismatched tensors."""
+        from safetensors import safe_open
+
+        for s, learner in self.learners.items():
+            path = self.weights_path(path_prefix, s)
+            if not path.is_file():
+                raise ValueError(f"{path}: no such weights file")
+            try:
+                with safe_open(str(path), framework="pt") as f:
+                    meta = f.metadata() or {}
+                tensors = load_file(str(path))
+            except Exception as e:  # safetensors raises its own error types for corrupt headers
+                raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
+            want = self._metadata(s, which)
+            for key in ("model", "attention", "q_head_relu", "stream"):
+                if meta.get(key) != want[key]:
+                    raise ValueError(f"{path}: {key}={meta.get(key)!r}, this agent expects {want[key]!r}")
+            try:
+                self._net(learner, which).load_state_dict(tensors)
+            except RuntimeError as e:
+                raise ValueError(f"{path}: weights do not fit the network ({str(e).splitlines()[0]})") from e
+
+    @staticmethod
+    def _net(learner: StreamLearner, which: str) -> torch.nn.Module:
+        if which == "online":
+            return learner.online
+        if which == "target":
+            return learner.target
+        raise ValueError(f"which must be 'online' or 'target', got {which!r}")
+
+    def full_state(self) -> dict[str, torch.Tensor]:
+        """Everything for a bit-exact resume as a flat {"<stream>.<key>": tensor} dict (safetensors-ready)."""
+        return {f"{s}.{k}": v for s, l in self.learners.items() for k, v in l.flat_state().items()}
+
+    def load_full_state(self, flat: dict[str, torch.Tensor]) -> None:
+        """Inverse of `full_state`; ValueError when the streams or keys do not match."""
+        found = {k.split(".", 1)[0] for k in flat}
+        if found != set(self.streams):
+            raise ValueError(f"agent state for streams {sorted(found)}, agent has {list(self.streams)}")
+        for s, learner in self.learners.items():
+            learner.load_flat_state({k[len(s) + 1:]: v for k, v in flat.items() if k.startswith(f"{s}.")})

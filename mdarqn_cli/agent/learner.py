@@ -1,0 +1,199 @@
+"""DQN learning of one stream (Mnih et al. 2015 as the authors ran it; paper V-D; DESIGN.md section 4).
+
+Per minibatch of (s, a, r, s'):
+
+    y_t   = r + gamma * max_a' Q_target,t(s', a')          (target network, same time step t, no grad)
+    loss  = sum over batch and steps t of Huber_1(Q_t(s, a) - y_t)
+    grads clamped element-wise to [-5, 5], then one centred RMSProp step (DQNRMSprop).
+
+Huber with delta 1 is exactly "TD error clipped to [-1, 1]": its gradient is clip(delta, -1, 1).
+loss_steps="all" uses all 8 steps of MDARQN (authors' DARQN code), "last" step 8 only; MDQN has one.
+
+No terminal flag: a campaign never samples an experience without a successor (the last step of a day
+is not used as s), so every target bootstraps.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Iterable
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+LOSS_STEPS: tuple[str, ...] = ("all", "last")
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
+
+
+class DQNRMSprop(torch.optim.Optimizer):
+    """DeepMind's centred RMSProp (dqn/NeuralQLearner.lua), eps inside the square root:
+
+        g  = decay * g  + (1 - decay) * dw
+        g2 = decay * g2 + (1 - decay) * dw^2
+        w -= lr * dw / sqrt(g2 - g^2 + eps)
+
+    with g, g2 starting at 0. (torch.optim.RMSprop(centered=True) adds eps outside the root.)
+    """
+
+    def __init__(self, params: Iterable[torch.Tensor], lr: float = 2.5e-4, decay: float = 0.95,
+                 eps: float = 0.01) -> None:
+        if lr <= 0 or not 0 <= decay < 1 or eps <= 0:
+            raise ValueError(f"DQNRMSprop: bad hyper-parameters lr={lr} decay={decay} eps={eps}")
+        super().__init__(params, dict(lr=lr, decay=decay, eps=eps))
+
+    @torch.no_grad()
+    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        for group in self.param_groups:
+            lr, decay, eps = group["lr"], group["decay"], group["eps"]
+            for p in group["params"]:
+                if p.grad is None:
+                    continue
+                dw = p.grad
+                state = self.state[p]
+                if not state:
+                    state["g"] = torch.zeros_like(p)
+                    state["g2"] = torch.zeros_like(p)
+                g, g2 = state["g"], state["g2"]
+                g.mul_(decay).add_(dw, alpha=1 - decay)
+                g2.mul_(decay).addcmul_(dw, dw, value=1 - decay)
+                denom = (g2 - g * g).add_(eps).sqrt_()
+                p.addcdiv_(dw, denom, value=-lr)
+        return loss
+
+
+class StreamLearner:
+    """The online and target networks of one stream, their loss and optimizer (paper V-D).
+
+    `network` becomes the online network; the target starts as its copy (`sync_target` repeats that,
+    once per day in the campaign). precision="bf16" runs the forward passes under CPU/CUDA bf16 autocast
+    with fp32 master weights, loss and optimizer.
+    """
+
+    def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
+                 grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu") -> None:
+        if loss_steps not in LOSS_STEPS:
+            raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        if not 0 <= gamma <= 1:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        self.device = torch.device(device)
+        self.online = network.to(self.device)
+        self.target = copy.deepcopy(self.online)
+        self.target.requires_grad_(False)
+        self.gamma = float(gamma)
+        self.loss_steps = loss_steps
+        self.grad_clip = float(grad_clip)
+        self.precision = precision
+        self.optimizer = DQNRMSprop(self.online.parameters(), lr=lr)
+        self.updates = 0
+
+    def autocast(self) -> torch.autocast:
+        """The autocast context of the forward passes (disabled for fp32)."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
+
+    def sync_target(self) -> None:
+        """Copy the online weights into the target network (the update_target stage)."""
+        self.target.load_state_dict(self.online.state_dict())
+
+    def td_target(self, r: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        """y [B, T] = r + gamma * max_a' Q_target,t(s', a') at every time step t of the target network."""
+        with torch.no_grad(), self.autocast():
+            q_next = self.target(s_next).q.float()
+        return r.float().unsqueeze(1) + self.gamma * q_next.max(dim=-1).values
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One minibatch update; batch: "s", "s_next" float [B, 8, 198, 198], "a" int64 [B], "r" float [B].
+
+        Returns td_loss (the summed Huber loss minimised), mean_abs_td (|delta| averaged over the terms),
+        clipped_fraction (terms with |delta| > 1), mean_max_q (max_a Q(s, a) at step 8, batch mean) and
+        grad_clamped_fraction (gradient entries clamped to +-grad_clip).
+        """
+        s = batch["s"].to(self.device)
+        s_next = batch["s_next"].to(self.device)
+        a = batch["a"].to(self.device, torch.int64)
+        r = batch["r"].to(self.device, torch.float32)
+        y = self.td_target(r, s_next)
+        self.online.train()
+        with self.autocast():
+            q = self.online(s).q.float()  # [B, T, 4]
+        q_sa = q.gather(-1, a.view(-1, 1, 1).expand(-1, q.shape[1], 1)).squeeze(-1)  # [B, T]
+        if self.loss_steps == "last":
+            q_sa, y = q_sa[:, -1:], y[:, -1:]
+        delta = q_sa - y
+        loss = F.huber_loss(q_sa, y, reduction="sum", delta=1.0)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        n_grad, n_clamped = 0, 0
+        for p in self.online.parameters():
+            if p.grad is not None:
+                n_grad += p.grad.numel()
+                n_clamped += int((p.grad.abs() > self.grad_clip).sum())
+                p.grad.clamp_(-self.grad_clip, self.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        with torch.no_grad():
+            return {
+                "td_loss": float(loss),
+                "mean_abs_td": float(delta.abs().mean()),
+                "clipped_fraction": float((delta.abs() > 1).float().mean()),
+                "mean_max_q": float(q[:, -1].max(dim=-1).values.mean()),
+                "grad_clamped_fraction": n_clamped / max(n_grad, 1),
+            }
+
+    def state_dict(self) -> dict:
+        """Online, target and optimizer state plus the update counter (torch tensors and plain Python)."""
+        return {"online": self.online.state_dict(), "target": self.target.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "updates": self.updates}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what `state_dict` returned; training then continues bit-identically (fp32 CPU)."""
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = int(state["updates"])
+
+    def flat_state(self) -> dict[str, torch.Tensor]:
+        """Everything of `state_dict` as a flat {name: contiguous tensor} dict, for safetensors (no pickle).
+
+        Optimizer buffers are keyed by the online parameter's name: "optim.g.<name>", "optim.g2.<name>".
+        """
+        out: dict[str, torch.Tensor] = {}
+        for prefix, net in (("online", self.online), ("target", self.target)):
+            for k, v in net.state_dict().items():
+                out[f"{prefix}.{k}"] = v.detach().cpu().contiguous().clone()
+        for name, p in self.online.named_parameters():
+            st = self.optimizer.state.get(p)
+            if st:
+                out[f"optim.g.{name}"] = st["g"].cpu().contiguous().clone()
+                out[f"optim.g2.{name}"] = st["g2"].cpu().contiguous().clone()
+        out["updates"] = torch.tensor(self.updates, dtype=torch.int64)
+        return out
+
+    def load_flat_state(self, flat: dict[str, torch.Tensor]) -> None:
+        """Inverse of `flat_state`; raises ValueError naming the first missing or unexpected key."""
+        expected = {f"{pre}.{k}" for pre, net in (("online", self.online), ("target", self.target))
+                    for k in net.state_dict()} | {"updates"}
+        names = dict(self.online.named_parameters())
+        optim_keys = {k for k in flat if k.startswith("optim.")}
+        missing = sorted(expected - set(flat))
+        unexpected = sorted(set(flat) - expected - optim_keys)
+        bad_optim = sorted(k for k in optim_keys if k.split(".", 2)[2] not in names)
+        if missing or unexpected or bad_optim:
+            extra = (unexpected + bad_optim)[:3]
+            raise ValueError(f"learner state: missing keys {missing[:3]}, unexpected keys {extra}")
+        for prefix, net in (("online", self.online), ("target", self.target)):
+            net.load_state_dict({k: flat[f"{prefix}.{k}"] for k in net.state_dict()})
+        self.optimizer.state.clear()
+        for name, p in names.items():
+            if f"optim.g.{name}" in flat:
+                g = torch.empty_like(p).copy_(flat[f"optim.g.{name}"])
+                g2 = torch.empty_like(p).copy_(flat[f"optim.g2.{name}"])
+                self.optimizer.state[p] = {"g": g, "g2": g2}
+        self.updates = int(flat["updates"])
+

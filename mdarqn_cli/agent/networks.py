@@ -1,0 +1,173 @@
+"""The two Q-networks of one modality stream (paper section IV, Fig. 2; DESIGN.md section 4).
+
+* `MDARQNStream`: conv trunk -> soft attention (eq. 6) -> LSTM (eq. 3-5) over the 8 frames, one frame per
+  time step, Q-values on h_t at every step.
+* `MDQNStream`: the baseline of the authors' MDQN code: the 8 frames as 8 input channels.
+
+Weights use PyTorch's default initialisation, uniform in +-1/sqrt(fan_in) for weights and biases, which
+is also Torch7's default (the authors' framework). Build the modules under a seeded generator (see
+`agent.agent`) for a deterministic initialisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from mdarqn_cli.constants import CROP, FRAMES, GRID, N_ACTIONS
+
+#: D: the size of each of the L = 49 trunk feature vectors a_l, and the attention and LSTM hidden sizes.
+FEATURES = 256
+HIDDEN = 256
+
+
+@dataclass
+class StreamOutput:
+    """What a stream returns for a batch of states.
+
+    q: [B, 8, 4] for MDARQN (Q at each of the 8 time steps; the action is chosen from step 8), [B, 1, 4]
+    for MDQN. attention: the softmax weights beta, [B, 8, 7, 7] (uniform 1/49 without attention), or None.
+    """
+
+    q: torch.Tensor
+    attention: torch.Tensor | None
+
+
+def conv_trunk() -> nn.Sequential:
+    """16@9x9 s3, 32@8x8 s2, 64@7x7 s2, 256@6x6 s1, ReLU after each: 1x198x198 -> 64 -> 29 -> 12 -> 7."""
+    return nn.Sequential(
+        nn.Conv2d(1, 16, 9, stride=3), nn.ReLU(),
+        nn.Conv2d(16, 32, 8, stride=2), nn.ReLU(),
+        nn.Conv2d(32, 64, 7, stride=2), nn.ReLU(),
+        nn.Conv2d(64, FEATURES, 6, stride=1), nn.ReLU(),
+    )
+
+
+class SoftAttention(nn.Module):
+    """Eq. 6: alpha_l = w^T tanh(W_a a_l + b_a + W_h h_{t-1}) + b; beta = softmax(alpha); z = sum beta_l a_l.
+
+    The scalar b shifts every alpha_l alike, so softmax cancels it and its gradient is zero; it is kept for
+    fidelity to eq. 6 (and the parameter count).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.W_a = nn.Linear(FEATURES, HIDDEN)  # carries b_a
+        self.W_h = nn.Linear(HIDDEN, HIDDEN, bias=False)
+        self.w = nn.Linear(HIDDEN, 1)  # carries b
+
+    def project(self, a: torch.Tensor) -> torch.Tensor:
+        """W_a a_l + b_a for every location of every time step at once (it does not depend on h)."""
+        return self.W_a(a)
+
+    def forward(self, a: torch.Tensor, wa: torch.Tensor,
+                h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """a, wa: [B, 49, D]; h: [B, H] -> (z [B, D], beta [B, 49])."""
+        alpha = self.w(torch.tanh(wa + self.W_h(h).unsqueeze(1))).squeeze(-1)
+        beta = torch.softmax(alpha.float(), dim=-1)
+        z = torch.bmm(beta.to(a.dtype).unsqueeze(1), a).squeeze(1)
+        return z, beta
+
+
+class LSTM(nn.Module):
+    """Eq. 3-5: [i f o g] = W [z_t; h_{t-1}] + b; c_t = f*c_{t-1} + i*g; h_t = o*tanh(c_t).
+
+    One bias per gate, as in the paper (torch's LSTMCell carries two); one matrix product per step. Written
+    out rather than `nn.LSTMCell` so that bf16 autocast treats it like every other Linear.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gates = nn.Linear(FEATURES + HIDDEN, 4 * HIDDEN)
+
+    def forward(self, z: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        i, f, o, g = self.gates(torch.cat([z, h.to(z.dtype)], dim=-1)).chunk(4, dim=-1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h, c
+
+
+class MDARQNStream(nn.Module):
+    """One MDARQN stream (paper IV): trunk, attention, LSTM, Q head; trained independently per modality.
+
+    attention=False is the `--no-attention` ablation: beta fixed to 1/49 (z_t is the mean of the a_l), the
+    same trunk and LSTM, and no attention parameters at all. q_head_relu: the paper puts a ReLU between
+    h_t and the Linear(256, 4); the authors' code omits it.
+    """
+
+    def __init__(self, attention: bool = True, q_head_relu: bool = True) -> None:
+        super().__init__()
+        self.use_attention = attention
+        self.q_head_relu = q_head_relu
+        self.trunk = conv_trunk()
+        self.attention = SoftAttention() if attention else None
+        self.lstm = LSTM()
+        self.q_head = nn.Linear(HIDDEN, N_ACTIONS)
+        # channels_last makes the trunk's convolutions about 1.5x faster on this CPU (FACTS.md).
+        self.trunk.to(memory_format=torch.channels_last)
+
+    def forward(self, x: torch.Tensor) -> StreamOutput:
+        """x: [B, 8, 198, 198] in [0, 1] -> q [B, 8, 4], attention [B, 8, 7, 7].
+
+        The trunk runs once over all B*8 frames; the LSTM state is zero at the first frame of every state.
+        """
+        b, t = x.shape[0], x.shape[1]
+        if x.shape[1:] != (FRAMES, CROP, CROP):
+            raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
+        frames = x.reshape(b * t, 1, CROP, CROP).contiguous(memory_format=torch.channels_last)
+        feat = self.trunk(frames)  # [B*8, D, 7, 7]
+        a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
+        wa = self.attention.project(a) if self.attention is not None else None
+        h = a.new_zeros(b, HIDDEN, dtype=torch.float32)
+        c = a.new_zeros(b, HIDDEN, dtype=torch.float32)
+        qs, betas = [], []
+        for step in range(t):
+            if self.attention is not None:
+                z, beta = self.attention(a[:, step], wa[:, step], h)
+            else:
+                z = a[:, step].mean(dim=1)
+                beta = torch.full((b, GRID * GRID), 1.0 / (GRID * GRID), dtype=torch.float32, device=x.device)
+            h, c = self.lstm(z, h, c)
+            qs.append(self.q_head(torch.relu(h) if self.q_head_relu else h))
+            betas.append(beta)
+        q = torch.stack(qs, dim=1).float()
+        attention = torch.stack(betas, dim=1).reshape(b, t, GRID, GRID)
+        return StreamOutput(q=q, attention=attention)
+
+
+class MDQNStream(nn.Module):
+    """The MDQN baseline stream (authors' MDQN code): 8 frames as channels, conv/pool x3, two Linear layers.
+
+    conv 16@9x9 s3 pad 1 -> ReLU -> maxpool 2 (198 -> 64 -> 32); 32@5x5 -> ReLU -> maxpool 2 (28 -> 14);
+    64@5x5 -> ReLU -> maxpool 2 (10 -> 5); Linear(64*5*5 = 1600, 256) -> ReLU -> Linear(256, 4).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.features = nn.Sequential(
+            nn.Conv2d(FRAMES, 16, 9, stride=3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(16, 32, 5), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(32, 64, 5), nn.ReLU(), nn.MaxPool2d(2),
+        )
+        self.head = nn.Sequential(nn.Linear(64 * 5 * 5, 256), nn.ReLU(), nn.Linear(256, N_ACTIONS))
+        self.features.to(memory_format=torch.channels_last)
+
+    def forward(self, x: torch.Tensor) -> StreamOutput:
+        """x: [B, 8, 198, 198] in [0, 1] -> q [B, 1, 4] (one time step), attention None."""
+        if x.shape[1:] != (FRAMES, CROP, CROP):
+            raise ValueError(f"MDQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
+        feat = self.features(x.contiguous(memory_format=torch.channels_last))
+        # Flatten in (channel, row, column) order whatever the memory format, as Torch7's View did.
+        q = self.head(feat.contiguous().flatten(1))
+        return StreamOutput(q=q.float().unsqueeze(1), attention=None)
+
+
+def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True) -> nn.Module:
+    """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn"."""
+    if model == "mdarqn":
+        return MDARQNStream(attention=attention, q_head_relu=q_head_relu)
+    if model == "mdqn":
+        return MDQNStream()
+    raise ValueError(f"unknown model {model!r} (expected 'mdarqn' or 'mdqn')")

@@ -1,0 +1,44 @@
+"""Epsilon-greedy action selection on the fused Q-values (paper V-D; DESIGN.md section 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EpsilonSchedule:
+    """epsilon(step) = start + (end - start) * min(step, anneal_steps) / anneal_steps.
+
+    `step` counts interaction steps across the whole campaign (not per day): 1.0 at 0, 0.55 at 14,000,
+    0.1 from 28,000 on.
+    """
+
+    start: float = 1.0
+    end: float = 0.1
+    anneal_steps: int = 28000
+
+    def __call__(self, step: int) -> float:
+        if step < 0:
+            raise ValueError(f"epsilon schedule: negative step {step}")
+        if self.anneal_steps <= 0:
+            return float(self.end)
+        frac = min(step, self.anneal_steps) / self.anneal_steps
+        return float(self.start + (self.end - self.start) * frac)
+
+
+def greedy_action(q: np.ndarray, rng: np.random.Generator) -> int:
+    """argmax of q [4], ties broken uniformly at random (a draw from `rng` only when there is a tie)."""
+    q = np.asarray(q, dtype=np.float64)
+    best = np.flatnonzero(q == q.max())
+    return int(best[0]) if best.size == 1 else int(rng.choice(best))
+
+
+def epsilon_greedy(q_fused: np.ndarray, epsilon: float, rng: np.random.Generator) -> tuple[int, bool]:
+    """(action, greedy): with probability epsilon a uniformly random action (greedy False), else the
+    greedy action on q_fused [4] with random tie-breaking (greedy True). Always one uniform draw first."""
+    q = np.asarray(q_fused).reshape(-1)
+    if rng.random() < epsilon:
+        return int(rng.integers(q.shape[0])), False
+    return greedy_action(q, rng), True
