@@ -1,0 +1,148 @@
+"""Replay memory over a campaign's day logs (paper V-D; DESIGN.md section 4, "Learning").
+
+The memory holds the N most recent experiences (N = 3750) across the days added so far. An experience
+is a logged step i whose successor i + 1 is in the same log with the same day and episode and the next
+step number: s' is the successor's state, so frames are never stored twice and s' never crosses a day
+or episode boundary (the last step of a day or episode is not sampled as s; DESIGN section 4 lets us
+pick that over a terminal flag). Each experience has the rows its day's augmentation plan gives it
+(1 without augmentation, 2 with), and sampling is uniform over those rows.
+
+Frames stay in the MCAP logs and are decoded on demand (with a small LRU cache), so a paper-scale
+memory needs the memory of its index, not the 5+ GB of its frames.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from mdarqn_cli.constants import MODALITIES
+from mdarqn_cli.data.augment import AugmentationPlan, crop_batch
+from mdarqn_cli.data.logs import InteractionLogReader
+from mdarqn_cli.errors import DataError
+
+PAPER_CAPACITY = 3750
+
+
+def experience_steps(records: list[dict]) -> np.ndarray:
+    """Positions i in a log whose record i + 1 continues the same day and episode (its s' exists)."""
+    keep = [i for i in range(len(records) - 1)
+            if records[i + 1]["day"] == records[i]["day"]
+            and records[i + 1]["episode"] == records[i]["episode"]
+            and records[i + 1]["step"] == records[i]["step"] + 1]
+    return np.asarray(keep, dtype=np.int64)
+
+
+class ReplayMemory:
+    """The most recent `capacity` experiences across added day logs, sampled uniformly by plan row."""
+
+    def __init__(self, capacity: int = PAPER_CAPACITY, cache_steps: int = 64) -> None:
+        if capacity < 1:
+            raise ValueError("replay capacity must be at least 1")
+        self.capacity = int(capacity)
+        self._cache_steps = int(cache_steps)
+        self._readers: list[InteractionLogReader | None] = []
+        self._records: list[list[dict]] = []
+        self._experiences: list[np.ndarray] = []
+        self._plans: list[AugmentationPlan] = []
+        self._cache: OrderedDict[tuple[int, int, str], np.ndarray] = OrderedDict()
+        self._rows = np.zeros((0, 5), dtype=np.int64)  # log, step, x0, y0, mirror
+
+    def add_day(self, log_path: str | Path, plan: AugmentationPlan) -> None:
+        """Add a day's log and its augmentation plan; the oldest experiences beyond capacity drop out.
+
+        Plan rows whose step has no successor in the log (a day's or episode's last step) are ignored.
+        """
+        reader = InteractionLogReader(log_path)
+        records = reader.records()
+        try:
+            plan.validate(len(records))
+        except ValueError as e:
+            reader.close()
+            raise DataError(f"{log_path}: {e}") from None
+        self._readers.append(reader)
+        self._records.append(records)
+        self._experiences.append(experience_steps(records))
+        self._plans.append(plan)
+        self._rebuild()
+
+    def _rebuild(self) -> None:
+        remaining = self.capacity
+        kept: list[np.ndarray] = [np.zeros(0, np.int64)] * len(self._experiences)
+        for k in range(len(self._experiences) - 1, -1, -1):  # newest log first
+            exp = self._experiences[k]
+            take = min(remaining, exp.shape[0])
+            kept[k] = exp[exp.shape[0] - take:]
+            remaining -= take
+        rows = []
+        for k, plan in enumerate(self._plans):
+            if kept[k].shape[0] == 0:
+                if self._readers[k] is not None:
+                    self._readers[k].close()
+                    self._readers[k] = None
+                continue
+            mask = np.isin(plan.step, kept[k])
+            n = int(mask.sum())
+            rows.append(np.stack([np.full(n, k, np.int64), plan.step[mask], plan.x0[mask], plan.y0[mask],
+                                  plan.mirror[mask].astype(np.int64)], axis=1))
+        self._rows = np.concatenate(rows) if rows else np.zeros((0, 5), np.int64)
+        self.n_experiences = int(sum(x.shape[0] for x in kept))
+
+    def __len__(self) -> int:
+        """The number of sampleable (experience, variant) rows."""
+        return int(self._rows.shape[0])
+
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """`n` row ids drawn uniformly with replacement."""
+        if len(self) == 0:
+            raise DataError("replay memory is empty: no experience has a successor step")
+        return rng.integers(0, len(self), size=int(n), dtype=np.int64)
+
+    def rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Where rows come from: log index (in add order), step position, crop box and mirror flag."""
+        r = self._rows[np.asarray(rows, dtype=np.int64)]
+        return {"log": r[:, 0], "step": r[:, 1], "x0": r[:, 2], "y0": r[:, 3], "mirror": r[:, 4].astype(bool)}
+
+    def _frames(self, log: int, step: int, modality: str) -> np.ndarray:
+        key = (log, step, modality)
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        reader = self._readers[log]
+        assert reader is not None  # rows only point at logs that still hold experiences
+        frames = reader.frames(step, modality)
+        if frames is None:
+            rec = self._records[log][step]
+            raise DataError(f"{reader.path}: step (day {rec['day']}, step {rec['step']}) has no {modality} "
+                            f"frames (the log has {', '.join(reader.modalities(step)) or 'none'})")
+        self._cache[key] = frames
+        if len(self._cache) > self._cache_steps * len(MODALITIES):
+            self._cache.popitem(last=False)
+        return frames
+
+    def batch(self, rows: np.ndarray, modalities: tuple[str, ...] = MODALITIES) -> dict[str, np.ndarray]:
+        """Minibatch (s, a, r, s') for `rows`: raw [B, 8, 198, 198] crops, one box and mirror per row
+        applied to s and s' alike (paper V-E), "a" int64 [B], "r" float32 [B]."""
+        info = self.rows(rows)
+        logs, steps = info["log"], info["step"]
+        recs = [self._records[k][i] for k, i in zip(logs, steps, strict=True)]
+        out: dict[str, np.ndarray] = {"a": np.array([r["action"] for r in recs], np.int64),
+                                      "r": np.array([r["reward"] for r in recs], np.float32)}
+        for m in modalities:
+            if m not in MODALITIES:
+                raise ValueError(f"unknown modality {m!r}")
+            s = np.stack([self._frames(int(k), int(i), m) for k, i in zip(logs, steps, strict=True)])
+            s2 = np.stack([self._frames(int(k), int(i) + 1, m) for k, i in zip(logs, steps, strict=True)])
+            out[f"s_{m}"] = crop_batch(s, info["x0"], info["y0"], info["mirror"])
+            out[f"s_next_{m}"] = crop_batch(s2, info["x0"], info["y0"], info["mirror"])
+        return out
+
+    def close(self) -> None:
+        for r in self._readers:
+            if r is not None:
+                r.close()
+        self._readers = [None] * len(self._readers)
+        self._cache.clear()
