@@ -1,0 +1,4 @@
+# Table I row MDARQN (no augmentation).
+base: ../paper.yaml
+augment:
+  enabled: false

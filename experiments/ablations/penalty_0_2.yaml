@@ -1,0 +1,4 @@
+# Fig. 5: failure penalty 0.2.
+base: ../paper.yaml
+reward:
+  failure_penalty: 0.2

@@ -1,0 +1,125 @@
+"""`mdarqn campaign ...`: create, run, resume and inspect a 14-day campaign (DESIGN.md section 3)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from mdarqn_cli.cli.common import QuietOption, RichProgress, RunOption
+from mdarqn_cli.config import Ablation, resolve, to_yaml
+from mdarqn_cli.protocol.campaign import Campaign
+from mdarqn_cli.protocol.rundir import STAGES, find_run
+
+app = typer.Typer(help="Create, run, resume and inspect campaigns.", no_args_is_help=True)
+
+
+def campaign_path(name: str) -> Path:
+    """A bare NAME means runs/NAME; anything with a slash is a directory."""
+    return Path(name) if ("/" in name or name.startswith(".")) else Path("runs") / name
+
+
+def open_campaign(run: str | None, quiet: bool) -> Campaign:
+    c = Campaign.open(find_run(run))
+    c.progress, c.quiet = RichProgress(quiet), quiet
+    return c
+
+
+@app.command("new")
+def new(
+    name: str = typer.Argument(..., help="Campaign name (created under runs/) or a directory path."),
+    config: Path = typer.Option(None, "--config", "-c", help="YAML config, e.g. experiments/paper.yaml "
+                                "(default: the paper's protocol with built-in defaults)."),
+    set_: list[str] = typer.Option([], "--set", help="Override a key: --set learn.lr=0.0001 (repeatable)."),
+    augment: bool = typer.Option(None, "--augment/--no-augment", help="Ablate the crop/mirror augmentation."),
+    attention: bool = typer.Option(None, "--attention/--no-attention", help="Ablate attention (uniform beta)."),
+    model: str = typer.Option(None, "--model", help="mdarqn (recurrent attention) or mdqn (the baseline)."),
+    streams: str = typer.Option(None, "--streams", help="gray,depth (default both) or a single stream."),
+    penalty: float = typer.Option(None, "--penalty", help="Reward of a failed handshake is -PENALTY (Fig. 5)."),
+    env: str = typer.Option(None, "--env", help="sim (MuJoCo world) or recorded (MCAP logs, with --logs)."),
+    logs: list[str] = typer.Option(None, "--logs", help="Interaction logs for --env recorded (repeatable)."),
+    seed: int = typer.Option(None, "--seed", help="Campaign seed: every random stream derives from it."),
+    device: str = typer.Option(None, "--device", help="cpu or cuda."),
+    precision: str = typer.Option(None, "--precision", help="fp32, bf16 or auto."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the resolved config and write nothing."),
+) -> None:
+    """Freeze a resolved config into a new run directory (config file, then --set, then flags)."""
+    cfg = resolve(config, set_, Ablation(augment=augment, attention=attention, model=model, streams=streams,
+                                         penalty=penalty, env=env, logs=logs or None, seed=seed, device=device,
+                                         precision=precision))
+    if dry_run:
+        typer.echo(to_yaml(cfg))
+        return
+    c = Campaign.new(campaign_path(name), cfg)
+    typer.echo(f"created {c.run.root}: {cfg.days} days, model {cfg.agent.model}, attention "
+               f"{'on' if cfg.agent.attention else 'off'}, augmentation {'on' if cfg.augment.enabled else 'off'}, "
+               f"streams {','.join(cfg.agent.streams)}\nnext: mdarqn campaign run --run {c.run.root}")
+
+
+@app.command("run")
+def run_(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
+         quiet: bool = QuietOption) -> None:
+    """Run every stage not yet done, day by day (the same as resume)."""
+    _resume(run, until_day, quiet)
+
+
+@app.command("resume")
+def resume(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
+           quiet: bool = QuietOption) -> None:
+    """Continue an interrupted campaign from its last checkpoint: done stages are skipped."""
+    _resume(run, until_day, quiet)
+
+
+def _resume(run: str | None, until_day: int | None, quiet: bool) -> None:
+    c = open_campaign(run, quiet)
+    ran = c.resume(until_day)
+    last = until_day or c.cfg.days
+    msg = f"days run: {ran}" if ran else f"nothing to do: days 1..{last} are done"
+    if quiet:
+        print(json.dumps({"run": str(c.run.root), "days_run": ran}))
+    else:
+        typer.echo(f"{msg}\nsee: mdarqn campaign status --run {c.run.root}; mdarqn report {c.run.root}")
+
+
+SYMBOL = {"done": "done", "partial": "partial", "failed": "FAILED", "pending": "-"}
+
+
+@app.command("status")
+def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", help="Machine-readable.")) -> None:
+    """A table of days x stages (done, partial, failed, pending), durations and key metrics."""
+    c = Campaign.open(find_run(run), check_code=False)
+    rows = c.status()
+    if json_:
+        print(json.dumps(rows, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{c.run.root}")
+    t.add_column("day", justify="right")
+    for s in STAGES:
+        t.add_column(s)
+    for col in ("steps", "hs ok/fail", "td loss", "accuracy", "hs ratio"):
+        t.add_column(col, justify="right")
+    for r in rows:
+        cells = []
+        for s in STAGES:
+            st = r["stages"][s]
+            sec = f" {st['seconds']:.0f}s" if st["seconds"] is not None and st["state"] == "done" else ""
+            cells.append(SYMBOL[st["state"]] + sec)
+        m = r["metrics"]
+        col = m.get("collect", {})
+        learn = m.get("learn", {})
+        ev = m.get("evaluate", {})
+        td = [v for k, v in learn.items() if k.endswith("_td_loss")]
+        cells += [str(col.get("steps", "")),
+                  f"{col['handshake_success']}/{col['handshake_failure']}" if col else "",
+                  f"{sum(td) / len(td):.4f}" if td else "",
+                  _fmt(ev.get("accuracy")), _fmt(ev.get("handshake_ratio"))]
+        t.add_row(str(r["day"]), *cells)
+    Console().print(t)
+
+
+def _fmt(v: float | None) -> str:
+    return "" if v is None else f"{v:.3f}"

@@ -1,0 +1,73 @@
+"""Options and helpers the command groups share: picking the campaign, progress bars, quiet mode."""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from typing import Any
+
+import typer
+
+RunOption = typer.Option(None, "--run", "-r", help="Campaign directory (default: $MDARQN_RUN, else the "
+                         "campaign directory you stand in).", show_default=False)
+QuietOption = typer.Option(False, "--quiet", "-q", help="No progress bars; JSON lines on stdout for scripts.")
+
+
+class RichProgress:
+    """A progress-bar factory for stages: `with factory(label, total=n, completed=k) as bar: bar.advance()`."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet or not sys.stderr.isatty()
+
+    @contextmanager
+    def __call__(self, label: str, total: int, completed: int = 0):
+        if self.quiet:
+            yield _Silent()
+            return
+        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                                   TimeRemainingColumn)
+
+        cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
+                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+        with Progress(*cols, transient=False) as p:
+            task = p.add_task(label, total=total, completed=completed)
+            yield _Bar(p, task)
+
+
+def _rate_column_class():
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        """Items per second of the running task."""
+
+        def render(self, task) -> Text:
+            return Text(f"{task.speed:6.1f}/s" if task.speed else "     -/s")
+
+    return RateColumn
+
+
+def _RateColumn():  # noqa: N802
+    return _rate_column_class()()
+
+
+class _Silent:
+    def advance(self, n: int = 1) -> None:
+        return None
+
+
+class _Bar:
+    def __init__(self, p, task):
+        self.p, self.task = p, task
+
+    def advance(self, n: int = 1) -> None:
+        self.p.advance(self.task, n)
+
+
+def emit(obj: Any, quiet: bool) -> None:
+    """A result: a JSON line when quiet, else a readable line."""
+    if quiet:
+        print(json.dumps(obj, sort_keys=True))
+    else:
+        typer.echo(obj if isinstance(obj, str) else json.dumps(obj, indent=1, sort_keys=True))

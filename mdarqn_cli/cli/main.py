@@ -1,0 +1,79 @@
+"""`mdarqn`: the command-line face of the MDARQN experiment orchestrator."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import typer  # noqa: E402
+
+from mdarqn_cli import __version__  # noqa: E402
+from mdarqn_cli.errors import UserError  # noqa: E402
+
+app = typer.Typer(
+    name="mdarqn",
+    help="Reproduce and extend MDARQN (Qureshi et al., ICRA 2017): a robot learns over a 14-day campaign which "
+         "social action to take (wait, look, wave, handshake) from grey and depth video.\n\n"
+         "Typical use: `mdarqn campaign new runs/paper --config experiments/paper.yaml`, then "
+         "`mdarqn campaign run --run runs/paper`; after a crash, `mdarqn campaign resume --run runs/paper`.",
+    no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+GROUPS = ("campaign", "day", "stage", "env", "dataset", "sweep", "report", "bench", "evalcmd", "demo")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"mdarqn {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """MDARQN experiment orchestrator."""
+
+
+for _name in GROUPS:
+    try:
+        _mod = importlib.import_module(f"mdarqn_cli.cli.{_name}")
+    except ModuleNotFoundError as _e:  # a command group not present in this build
+        if _e.name != f"mdarqn_cli.cli.{_name}":
+            raise
+        continue
+    if hasattr(_mod, "register"):
+        _mod.register(app)
+    else:
+        app.add_typer(_mod.app, name=_name)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: user mistakes become one line on stderr and exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except UserError as e:
+        for line in str(e).splitlines() or [type(e).__name__]:
+            typer.echo(f"error: {line}", err=True)
+        sys.exit(2)
+    except typer.Exit as e:
+        sys.exit(e.exit_code)
+    except KeyboardInterrupt:
+        typer.echo("interrupted: rerun the same command to resume from the last checkpoint", err=True)
+        sys.exit(130)
+    except Exception as e:  # click usage errors
+        import click
+
+        if isinstance(e, click.exceptions.ClickException):
+            e.show()
+            sys.exit(2)
+        if isinstance(e, click.exceptions.Abort):
+            typer.echo("aborted", err=True)
+            sys.exit(1)
+        raise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,378 @@
+"""The typed campaign config: YAML in, `--set a.b=v` overrides, ablation flags, validation.
+
+Every constant of DESIGN.md section 4 has a key here, named after the paper's symbol where it has one.
+A bad config gives one clear line per problem (key, what was expected, the closest valid name for an
+unknown key) as a `ConfigError`, which the CLI prints before exiting with code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from mdarqn_cli.errors import UserError
+
+PAPER_STEPS_PER_DAY = [2009, 2009, 620, 2009, 2009, 809, 583, 1105, 100, 422, 192, 46, 1009, 1009]
+
+
+class ConfigError(UserError):
+    """One or more problems in a config; `problems` holds one line each."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = problems
+        super().__init__("\n".join(problems))
+
+
+@dataclass
+class AgentConfig:
+    """The network (paper section IV; DESIGN section 4)."""
+
+    model: Literal["mdarqn", "mdqn"] = "mdarqn"
+    attention: bool = True
+    streams: list[str] = field(default_factory=lambda: ["gray", "depth"])
+    fusion: Literal["sum", "softmax", "minmax"] = "sum"
+    q_head_relu: bool = True
+    loss_steps: Literal["all", "last"] = "all"
+
+
+@dataclass
+class LearnConfig:
+    """DQN as the authors ran it (Mnih 2015; DESIGN section 4)."""
+
+    gamma: float = 0.99
+    lr: float = 2.5e-4
+    rms_decay: float = 0.95
+    rms_eps: float = 0.01
+    replay_capacity: int = 3750
+    mini_buffer: int = 2000
+    passes: int = 10
+    minibatch: int = 25
+    checkpoint_every: int = 100  # updates between in-stage checkpoints
+
+
+@dataclass
+class PolicyConfig:
+    """Epsilon-greedy, annealed linearly over the campaign's interaction steps (paper V-D)."""
+
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.1
+    anneal_steps: int = 28000
+
+
+@dataclass
+class AugmentConfig:
+    """Paper V-E: a random crop and a mirrored random crop per experience."""
+
+    enabled: bool = True
+
+
+@dataclass
+class RewardConfig:
+    """Paper V-C: +1 successful handshake, -failure_penalty unsuccessful, 0 otherwise."""
+
+    failure_penalty: float = 0.1
+
+
+@dataclass
+class SteeringConfig:
+    """Attention steering (paper V-B, eq. 7-8): 4 cut points per axis in 198x198 input pixels."""
+
+    x_thresholds: list[float] = field(default_factory=lambda: [39.6, 79.2, 118.8, 158.4])
+    y_thresholds: list[float] = field(default_factory=lambda: [39.6, 79.2, 118.8, 158.4])
+    stream: Literal["gray", "depth"] = "gray"
+
+
+@dataclass
+class EnvConfig:
+    """Where experience comes from: the simulated world or recorded interaction logs."""
+
+    kind: Literal["sim", "recorded"] = "sim"
+    logs: list[str] = field(default_factory=list)
+    sim: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class CollectConfig:
+    """Interaction steps per day (a list of one entry per day, or one number for all days)."""
+
+    steps_per_day: list[int] = field(default_factory=lambda: list(PAPER_STEPS_PER_DAY))
+    episode_steps: int = 50  # a scene lasts this long; episodes are the collect stage's checkpoints
+
+
+@dataclass
+class EvaluateConfig:
+    """Paper VI, Table I: a held-out test set with oracle labels and live handshake trials."""
+
+    test_steps: int = 560
+    live_steps: int = 200
+    overlays: int = 4
+    batch: int = 16
+
+
+@dataclass
+class CampaignConfig:
+    """A whole 14-day campaign (DESIGN sections 3-6)."""
+
+    days: int = 14
+    seed: int = 0
+    device: str = "cpu"
+    precision: Literal["fp32", "bf16", "auto"] = "fp32"
+    depth_max_mm: int = 4000
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    learn: LearnConfig = field(default_factory=LearnConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    steering: SteeringConfig = field(default_factory=SteeringConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    collect: CollectConfig = field(default_factory=CollectConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+
+    def steps_on(self, day: int) -> int:
+        """Interaction steps of `day` (1-based)."""
+        spd = self.collect.steps_per_day
+        return int(spd[0] if len(spd) == 1 else spd[day - 1])
+
+    def steps_before(self, day: int) -> int:
+        """Campaign-wide interaction steps before `day`: the epsilon schedule's clock."""
+        return sum(self.steps_on(d) for d in range(1, day))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# ---------------------------------------------------------------------------------------------- parsing
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin is list:
+        return f"a list of {_type_name(typing.get_args(tp)[0])}"
+    if origin is dict:
+        return "a mapping"
+    return {int: "an integer", float: "a number", bool: "true or false", str: "a string"}.get(tp, str(tp))
+
+
+def _coerce(value: Any, tp: Any, key: str, problems: list[str]) -> Any:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        if value not in typing.get_args(tp):
+            problems.append(f"{key}: expected {_type_name(tp)}, got {value!r}")
+        return value
+    if origin is list:
+        (inner,) = typing.get_args(tp)
+        if isinstance(value, (str, int, float)) and not isinstance(value, bool):
+            value = [v.strip() for v in value.split(",") if v.strip()] if isinstance(value, str) else [value]
+        if not isinstance(value, list):
+            problems.append(f"{key}: expected {_type_name(tp)}, got {value!r}")
+            return value
+        return [_coerce(v, inner, f"{key}[{i}]", problems) for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            problems.append(f"{key}: expected a mapping, got {value!r}")
+        return value
+    if isinstance(tp, types.UnionType):
+        return value
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "yes", "no", "1", "0"):
+            return value.lower() in ("true", "yes", "1")
+        problems.append(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, str)):
+            problems.append(f"{key}: expected an integer, got {value!r}")
+            return value
+        try:
+            return int(value)
+        except ValueError:
+            problems.append(f"{key}: expected an integer, got {value!r}")
+            return value
+    if tp is float:
+        if isinstance(value, bool):
+            problems.append(f"{key}: expected a number, got {value!r}")
+            return value
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            problems.append(f"{key}: expected a number, got {value!r}")
+            return value
+    if tp is str:
+        if not isinstance(value, str):
+            problems.append(f"{key}: expected a string, got {value!r}")
+        return str(value)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, key, problems)
+    return value
+
+
+def _build(cls: type, data: Any, prefix: str, problems: list[str]) -> Any:
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        problems.append(f"{prefix or 'config'}: expected a mapping, got {data!r}")
+        return cls()
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        full = f"{prefix}.{key}" if prefix else str(key)
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f" (did you mean {(prefix + '.' if prefix else '') + close[0]!r}?)" if close else ""
+            problems.append(f"{full}: unknown key{hint}")
+            continue
+        kwargs[key] = _coerce(value, hints[key], full, problems)
+    return cls(**kwargs)
+
+
+def _check(cfg: CampaignConfig, problems: list[str]) -> None:
+    def need(cond: bool, msg: str) -> None:
+        if not cond:
+            problems.append(msg)
+
+    need(1 <= cfg.days <= 365, f"days: expected 1..365, got {cfg.days}")
+    spd = cfg.collect.steps_per_day
+    need(len(spd) in (1, cfg.days) if isinstance(spd, list) else False,
+         f"collect.steps_per_day: expected 1 or {cfg.days} entries (one per day), got {len(spd)}")
+    need(all(isinstance(s, int) and s >= 2 for s in spd), "collect.steps_per_day: every day needs >= 2 steps")
+    need(cfg.collect.episode_steps >= 2, f"collect.episode_steps: expected >= 2, got {cfg.collect.episode_steps}")
+    streams = cfg.agent.streams
+    need(len(streams) >= 1 and len(set(streams)) == len(streams) and set(streams) <= {"gray", "depth"},
+         f"agent.streams: expected 'gray', 'depth' or both, got {streams!r}")
+    need(0.0 <= cfg.learn.gamma < 1.0, f"learn.gamma: expected 0 <= gamma < 1, got {cfg.learn.gamma}")
+    need(cfg.learn.lr > 0, f"learn.lr: expected > 0, got {cfg.learn.lr}")
+    for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):
+        need(getattr(cfg.learn, k) >= 1, f"learn.{k}: expected >= 1, got {getattr(cfg.learn, k)}")
+    need(0 <= cfg.policy.epsilon_end <= cfg.policy.epsilon_start <= 1,
+         "policy: expected 0 <= epsilon_end <= epsilon_start <= 1")
+    need(cfg.policy.anneal_steps >= 1, "policy.anneal_steps: expected >= 1")
+    need(cfg.reward.failure_penalty >= 0, "reward.failure_penalty: expected >= 0")
+    for axis in ("x_thresholds", "y_thresholds"):
+        t = getattr(cfg.steering, axis)
+        need(len(t) == 4 and all(a < b for a, b in zip([0.0, *t], [*t, 198.0], strict=True)),
+             f"steering.{axis}: expected 4 increasing cut points inside (0, 198), got {t}")
+    need(cfg.depth_max_mm > 0, "depth_max_mm: expected > 0")
+    need(cfg.device == "cpu" or cfg.device.startswith("cuda"), f"device: expected 'cpu' or 'cuda[:N]', got {cfg.device!r}")
+    if cfg.env.kind == "recorded":
+        need(len(cfg.env.logs) >= 1, "env.logs: a recorded environment needs at least one log (--logs)")
+    for k in ("test_steps", "live_steps", "batch"):
+        need(getattr(cfg.evaluate, k) >= 1, f"evaluate.{k}: expected >= 1")
+
+
+def from_dict(data: dict[str, Any]) -> CampaignConfig:
+    """Build and validate a config; raises ConfigError listing every problem."""
+    problems: list[str] = []
+    cfg = _build(CampaignConfig, data, "", problems)
+    if not problems:
+        _check(cfg, problems)
+    if problems:
+        raise ConfigError(problems)
+    if cfg.env.sim:
+        from mdarqn_cli.envs.sim.config import SimConfig  # validated by the simulator's own schema
+
+        try:
+            SimConfig.from_dict(cfg.env.sim)
+        except UserError as e:
+            raise ConfigError([f"env.sim: {e}"]) from None
+    return cfg
+
+
+def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    """Apply one `a.b.c=value` override to nested dicts (value parsed as YAML)."""
+    keys = dotted.split(".")
+    node = data
+    for k in keys[:-1]:
+        nxt = node.setdefault(k, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError([f"--set {dotted}: {k} is not a section"])
+        node = nxt
+    node[keys[-1]] = value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """`a.b=v` -> ("a.b", v) with v parsed as YAML (so 0.5, true, [1, 2] work)."""
+    if "=" not in text:
+        raise ConfigError([f"--set {text!r}: expected KEY=VALUE, e.g. --set learn.lr=0.0001"])
+    key, _, raw = text.partition("=")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.strip(), value
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """A YAML mapping from disk, or a ConfigError naming the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError([f"{p}: no such config file"])
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError([f"{p}: not valid YAML ({str(e).splitlines()[0]})"]) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError([f"{p}: expected a mapping at the top level"])
+    base = data.pop("base", None)
+    if base is not None:
+        merged = read_yaml(p.parent / base)
+        _deep_update(merged, data)
+        data = merged
+    return data
+
+
+def _deep_update(dst: dict[str, Any], src: dict[str, Any]) -> None:
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict) and k != "sim":
+            _deep_update(dst[k], v)
+        elif isinstance(v, dict) and isinstance(dst.get(k), dict):
+            dst[k] = {**dst[k], **v}
+        else:
+            dst[k] = v
+
+
+@dataclass
+class Ablation:
+    """The ablation flags of the CLI; None leaves the config's value."""
+
+    augment: bool | None = None
+    attention: bool | None = None
+    model: str | None = None
+    streams: str | None = None
+    penalty: float | None = None
+    env: str | None = None
+    logs: list[str] | None = None
+    seed: int | None = None
+    device: str | None = None
+    precision: str | None = None
+
+
+def resolve(config_path: str | Path | None = None, overrides: list[str] | None = None,
+            ablation: Ablation | None = None) -> CampaignConfig:
+    """YAML file (or the defaults), then `--set` overrides, then the ablation flags; validated."""
+    data = read_yaml(config_path) if config_path else {}
+    for text in overrides or []:
+        set_dotted(data, *parse_override(text))
+    a = ablation or Ablation()
+    flags = {"augment.enabled": a.augment, "agent.attention": a.attention, "agent.model": a.model,
+             "agent.streams": a.streams, "reward.failure_penalty": a.penalty, "env.kind": a.env,
+             "env.logs": a.logs, "seed": a.seed, "device": a.device, "precision": a.precision}
+    for key, value in flags.items():
+        if value is not None:
+            set_dotted(data, key, value)
+    return from_dict(data)
+
+
+def to_yaml(cfg: CampaignConfig) -> str:
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=True)

@@ -1,0 +1,1 @@
+"""The campaign protocol: run directory, stage engine, locking, fingerprints (DESIGN.md section 3)."""

@@ -1,0 +1,185 @@
+"""The campaign: a frozen config in a run directory and its days of stages (DESIGN.md section 3).
+
+Resume is: run the same command again. Every stage is skipped when done, continued from its in-stage
+checkpoint when partial, and started when pending.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mdarqn_cli import __version__
+from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict, to_yaml
+from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.atomic import write_text
+from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state
+from mdarqn_cli.protocol.events import append_event, read_events
+from mdarqn_cli.protocol.fingerprint import code_fingerprint, describe_difference
+from mdarqn_cli.protocol.lock import CampaignLock
+from mdarqn_cli.protocol.rundir import STAGES, RunDir
+from mdarqn_cli.protocol.stages import stage_module
+
+
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+@dataclass
+class Campaign:
+    """An open campaign: its run directory and frozen config."""
+
+    run: RunDir
+    cfg: CampaignConfig
+    frozen: dict[str, Any]
+    progress: Callable[..., Any] | None = None
+    quiet: bool = False
+    _lock: CampaignLock | None = None
+
+    # ------------------------------------------------------------------ creating and opening
+    @classmethod
+    def new(cls, path: str | Path, cfg: CampaignConfig) -> Campaign:
+        """Freeze `cfg` into a new run directory (refuses one that already holds a campaign)."""
+        run = RunDir(path)
+        if run.exists():
+            raise UserError(f"{run.root}: a campaign already exists here; resume it with "
+                            f"`mdarqn campaign resume --run {path}` or choose another name")
+        if run.root.exists() and any(run.root.iterdir()):
+            raise UserError(f"{run.root}: directory exists and is not empty")
+        run.root.mkdir(parents=True, exist_ok=True)
+        frozen = {"mdarqn_version": __version__, "git_commit": _git_commit(),
+                  "code_fingerprint": code_fingerprint(),
+                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "config": cfg.to_dict()}
+        write_text(run.campaign_file, yaml.safe_dump(frozen, sort_keys=True))
+        append_event(run.root, "campaign_created", config=cfg.to_dict())
+        return cls(run=run, cfg=cfg, frozen=frozen)
+
+    @classmethod
+    def open(cls, path: str | Path | RunDir, *, check_code: bool = True) -> Campaign:
+        """Open a run directory; refuse one whose frozen config is invalid or whose code differs."""
+        run = path if isinstance(path, RunDir) else RunDir(path)
+        if not run.exists():
+            raise UserError(f"{run.root}: not a campaign directory (no campaign.yaml)")
+        try:
+            frozen = yaml.safe_load(run.campaign_file.read_text())
+            cfg = from_dict(frozen["config"])
+        except (yaml.YAMLError, KeyError, TypeError) as e:
+            raise UserError(f"{run.campaign_file}: unreadable frozen config ({e})") from None
+        except ConfigError as e:
+            raise UserError(f"{run.campaign_file}: frozen config no longer valid: {e.problems[0]}") from None
+        if from_dict(frozen["config"]).to_dict() != frozen["config"]:
+            diff = describe_difference(frozen["config"], cfg.to_dict())
+            raise UserError(f"{run.campaign_file}: config schema changed since the campaign was frozen "
+                            f"({'; '.join(diff[:3])})")
+        if check_code and frozen.get("code_fingerprint") != code_fingerprint():
+            raise UserError(f"{run.root}: refused: this campaign was frozen with mdarqn "
+                            f"{frozen.get('mdarqn_version')} (commit {str(frozen.get('git_commit'))[:10]}, code "
+                            f"{str(frozen.get('code_fingerprint'))[:12]}) and the installed code is "
+                            f"{code_fingerprint()[:12]}; results would not be reproducible. Run it with the "
+                            f"code it was frozen with, or fork it.")
+        return cls(run=run, cfg=cfg, frozen=frozen)
+
+    # ------------------------------------------------------------------ locking
+    @contextmanager
+    def locked(self):
+        if self._lock is not None:
+            yield self
+            return
+        self._lock = CampaignLock(self.run.root)
+        self._lock.acquire()
+        try:
+            yield self
+        finally:
+            self._lock.release()
+            self._lock = None
+
+    # ------------------------------------------------------------------ running
+    def run_stage(self, stage: str, day: int) -> tuple[bool, dict[str, Any]]:
+        """Run one stage of one day (and the test set first when evaluate needs it)."""
+        self._check_day(day)
+        with self.locked():
+            if stage == "evaluate" and stage_state(self.run, 0, "testset") != "done":
+                run_stage(self.run, self.cfg, stage_module("testset"), 0, progress=self.progress, quiet=self.quiet)
+            return run_stage(self.run, self.cfg, stage_module(stage), day, progress=self.progress, quiet=self.quiet)
+
+    def run_day(self, day: int, *, force: bool = False) -> list[tuple[str, bool]]:
+        """All five stages of `day`; refuses when the day before is not done."""
+        self._check_day(day)
+        if day > 1 and not self.day_done(day - 1):
+            first = next(d for d in range(1, day) if not self.day_done(d))
+            raise UserError(f"day {day} needs day {day - 1} done first: run `mdarqn day run --day {first} "
+                            f"--run {self.run.root}` (or `mdarqn campaign resume --run {self.run.root}`)")
+        with self.locked():
+            if force:
+                self.discard_from(day)
+            return [(s, self.run_stage(s, day)[0]) for s in STAGES]
+
+    def resume(self, until_day: int | None = None) -> list[int]:
+        """Run every stage not yet done, day by day, to `until_day` (default: the last day)."""
+        last = until_day or self.cfg.days
+        ran = []
+        with self.locked():
+            for day in range(1, last + 1):
+                if not self.day_done(day):
+                    self.run_day(day)
+                    ran.append(day)
+        return ran
+
+    def discard_from(self, day: int) -> list[int]:
+        """Delete the artifacts of `day` and every later day (a forced re-run)."""
+        gone = []
+        with self.locked():
+            for d in range(day, self.cfg.days + 1):
+                dd = self.run.day_dir(d)
+                if dd.exists():
+                    shutil.rmtree(dd)
+                    gone.append(d)
+            append_event(self.run.root, "days_discarded", days=gone)
+        return gone
+
+    # ------------------------------------------------------------------ inspecting
+    def _check_day(self, day: int) -> None:
+        if not 1 <= day <= self.cfg.days:
+            raise UserError(f"--day {day}: this campaign has days 1..{self.cfg.days}")
+
+    def day_done(self, day: int) -> bool:
+        return all(stage_state(self.run, day, s) == "done" for s in STAGES)
+
+    def status(self) -> list[dict[str, Any]]:
+        """Rows of days x stages: state (done / partial / failed / pending), seconds, key metrics."""
+        failed: dict[tuple[int, str], str] = {}
+        seconds: dict[tuple[int, str], float] = {}
+        for ev in read_events(self.run.root):
+            key = (ev.get("day"), ev.get("stage"))
+            if ev["event"] in ("stage_failed", "stage_interrupted"):
+                failed[key] = ev.get("error", "")
+            elif ev["event"] == "stage_started":
+                failed.pop(key, None)
+            elif ev["event"] == "stage_finished":
+                seconds[key] = ev.get("seconds", 0.0)
+        rows = []
+        for day in range(1, self.cfg.days + 1):
+            row: dict[str, Any] = {"day": day, "stages": {}, "metrics": {}}
+            for s in STAGES:
+                st = stage_state(self.run, day, s)
+                if st != "done" and (day, s) in failed:
+                    st = "failed"
+                row["stages"][s] = {"state": st, "seconds": seconds.get((day, s))}
+                done = read_done(self.run.stage_dir(day, s))
+                if done:
+                    row["metrics"][s] = done.get("metrics", {})
+            rows.append(row)
+        return rows

@@ -1,0 +1,150 @@
+"""The stage engine: the stage contract of DESIGN.md section 3.
+
+A stage reads only its declared inputs (the frozen config and upstream stages' published outputs) and
+writes only its own directory. It works in `<stage>.partial/` (where in-stage checkpoints live, so a
+resume continues), is published by an atomic rename, and is *done* iff `DONE.json` (written last) exists
+and its fingerprint matches; a mismatch is an error naming what changed, never a silent re-run or skip.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.atomic import fsync_dir, write_json
+from mdarqn_cli.protocol.events import append_event
+from mdarqn_cli.protocol.fingerprint import describe_difference, file_sha256, fingerprint
+from mdarqn_cli.protocol.rundir import RunDir
+
+DONE = "DONE.json"
+
+
+class StageModule(Protocol):
+    """What each module of `protocol/stages/` provides."""
+
+    NAME: str
+    FORMAT: int
+
+    def config_slice(self, cfg: CampaignConfig, day: int) -> dict[str, Any]: ...
+    def inputs(self, day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]: ...
+    def run(self, ctx: StageContext) -> dict[str, Any]: ...
+
+
+@dataclass
+class StageContext:
+    """What a running stage may see: its config, its inputs' directories, its work directory."""
+
+    run: RunDir
+    cfg: CampaignConfig
+    day: int
+    stage: str
+    work: Path
+    input_dirs: dict[str, Path]
+    progress: Callable[..., Any] = field(default=lambda *a, **k: _NullProgress())
+    quiet: bool = False
+
+    def input(self, name: str) -> Path:
+        return self.input_dirs[name]
+
+
+class _NullProgress:
+    def __enter__(self) -> _NullProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def advance(self, n: int = 1) -> None:
+        return None
+
+
+class StageMismatch(UserError):
+    """A published stage whose fingerprint no longer matches what the campaign would compute."""
+
+
+def read_done(stage_dir: Path) -> dict[str, Any] | None:
+    p = stage_dir / DONE
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except ValueError:
+        return None
+
+
+def expected(run: RunDir, cfg: CampaignConfig, mod: StageModule, day: int) -> tuple[str, dict, dict[str, str]]:
+    """The fingerprint a stage must have, its config slice, and its inputs' fingerprints.
+
+    Raises UserError naming the command to run when an input is not done yet.
+    """
+    inputs: dict[str, str] = {}
+    for name, (d, s) in mod.inputs(day, cfg).items():
+        done = read_done(run.stage_dir(d, s))
+        if done is None:
+            where = "the test set" if s == "testset" else f"day {d}'s {s}"
+            raise UserError(f"day {day} {mod.NAME} needs {where}, which is not done: "
+                            f"run `mdarqn day run --day {max(d, 1)} --run {run.root}`")
+        inputs[name] = done["fingerprint"]
+    sl = mod.config_slice(cfg, day)
+    return fingerprint(mod.NAME, day, mod.FORMAT, sl, inputs), sl, inputs
+
+
+def run_stage(run: RunDir, cfg: CampaignConfig, mod: StageModule, day: int, *,
+              progress: Callable[..., Any] | None = None, quiet: bool = False) -> tuple[bool, dict[str, Any]]:
+    """Run one stage unless it is done; returns (ran, DONE record). The caller holds the lock."""
+    fp, sl, inputs = expected(run, cfg, mod, day)
+    final, partial = run.stage_dir(day, mod.NAME), run.partial_dir(day, mod.NAME)
+    done = read_done(final)
+    if done is not None:
+        if done["fingerprint"] == fp:
+            return False, done
+        changes = describe_difference(done.get("config", {}), sl) + [
+            f"input {k}: {done.get('inputs', {}).get(k, '<absent>')[:12]} -> {v[:12]}"
+            for k, v in inputs.items() if done.get("inputs", {}).get(k) != v]
+        raise StageMismatch(f"day {day} {mod.NAME} is done but its fingerprint changed "
+                            f"({'; '.join(changes) or 'format version'}); rerun the day with --force")
+    if final.exists():  # published but killed before DONE.json: take it back and finish it
+        if partial.exists():
+            shutil.rmtree(final)
+        else:
+            os.replace(final, partial)
+    partial.mkdir(parents=True, exist_ok=True)
+    input_dirs = {name: run.stage_dir(d, s) for name, (d, s) in mod.inputs(day, cfg).items()}
+    ctx = StageContext(run=run, cfg=cfg, day=day, stage=mod.NAME, work=partial, input_dirs=input_dirs,
+                       quiet=quiet, **({"progress": progress} if progress else {}))
+    append_event(run.root, "stage_started", day=day, stage=mod.NAME, fingerprint=fp)
+    t0 = time.monotonic()
+    try:
+        metrics = mod.run(ctx)
+    except BaseException as e:
+        kind = "stage_interrupted" if isinstance(e, KeyboardInterrupt) else "stage_failed"
+        append_event(run.root, kind, day=day, stage=mod.NAME, error=f"{type(e).__name__}: {e}"[:500],
+                     seconds=round(time.monotonic() - t0, 3))
+        raise
+    outputs = {p.relative_to(partial).as_posix(): file_sha256(p)
+               for p in sorted(partial.rglob("*")) if p.is_file()}
+    os.replace(partial, final)
+    fsync_dir(final.parent)
+    record = {"stage": mod.NAME, "day": day, "format": mod.FORMAT, "fingerprint": fp, "config": sl,
+              "inputs": inputs, "outputs": outputs, "metrics": metrics}
+    write_json(final / DONE, record)
+    append_event(run.root, "stage_finished", day=day, stage=mod.NAME, fingerprint=fp,
+                 seconds=round(time.monotonic() - t0, 3), metrics=metrics)
+    return True, record
+
+
+def stage_state(run: RunDir, day: int, stage: str) -> str:
+    """done / partial / pending, from the directory alone (failed comes from events.jsonl)."""
+    if read_done(run.stage_dir(day, stage)) is not None:
+        return "done"
+    if run.partial_dir(day, stage).exists() or run.stage_dir(day, stage).exists():
+        return "partial"
+    return "pending"

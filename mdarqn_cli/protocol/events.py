@@ -1,0 +1,35 @@
+"""`events.jsonl`: an append-only journal of stage started / finished / failed (DESIGN.md section 3)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+
+def append_event(run_dir: Path, event: str, **fields: Any) -> None:
+    """Append one JSON line and fsync it (a line is written whole with O_APPEND)."""
+    rec = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "event": event, **fields}
+    line = (json.dumps(rec, sort_keys=True) + "\n").encode()
+    fd = os.open(Path(run_dir) / "events.jsonl", os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def read_events(run_dir: Path) -> list[dict[str, Any]]:
+    """All complete events; a torn last line (a crash mid-write) is ignored."""
+    p = Path(run_dir) / "events.jsonl"
+    if not p.exists():
+        return []
+    out = []
+    for line in p.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out

@@ -1,0 +1,62 @@
+"""One episode of interaction: act, steer, step (paper V-B, V-D). Shared by `collect` and live trials."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.constants import HANDSHAKE
+from mdarqn_cli.protocol.stages.common import stimulus_turn
+
+
+def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: range,
+             epsilon: Callable[[int], float], obs: dict, info: dict) -> Iterator[dict[str, Any]]:
+    """Yield one step record per step of `steps`, with the observation it was decided on under "_obs".
+
+    Greedy steps steer by the attention mark of the configured stream (eq. 7-8); exploratory steps look
+    towards a stimulus. A logged-only recorded world dictates its logged action.
+    """
+    from mdarqn_cli.agent import steering
+
+    position = (0, 0)  # I^a_0 = 0 (eq. 7)
+    thresholds = (cfg.steering.x_thresholds, cfg.steering.y_thresholds)
+    for t in steps:
+        eps = float(epsilon(t))
+        decision = agent.act(obs, eps, rng, depth_max_mm=cfg.depth_max_mm)
+        action, greedy = decision.action, decision.greedy
+        if info.get("logged_only"):
+            action, greedy = int(info["logged_action"]), False
+        att = None
+        if decision.attention:
+            att = decision.attention.get(cfg.steering.stream)
+            if att is None:
+                att = next(iter(decision.attention.values()))
+        mark = None
+        if greedy and att is not None:
+            mark = steering.attention_mark(att[-1])
+            new = steering.next_position(steering.indicators(mark, thresholds), position)
+            yaw, pitch = steering.omega(new, position)
+            position = new
+            turn = (-yaw, pitch)  # a mark right of centre turns the body right (negative yaw), lower looks down
+        else:
+            turn = stimulus_turn(info.get("stimuli"))
+        env.steer(*turn)
+        nxt, reward, terminated, _truncated, nxt_info = env.step(action)
+        outcome = (nxt_info.get("outcome") or {}).get("handshake")
+        if outcome is None and action == HANDSHAKE:
+            outcome = "success" if reward > 0 else "failure"
+        yield {
+            "step": t, "action": int(action), "greedy": bool(greedy), "reward": float(reward), "epsilon": eps,
+            "q_fused": [float(v) for v in decision.q_fused],
+            "q": {k: [float(v) for v in q] for k, q in decision.q.items()},
+            "attention_mark": [float(mark[0]), float(mark[1])] if mark is not None else None,
+            "robot_pose": info.get("robot_pose"), "oracle": info.get("oracle"),
+            "rewards": [float(r) for r in info["rewards"]] if info.get("rewards") is not None else None,
+            "handshake": outcome, "logged_only": bool(info.get("logged_only", False)), "_obs": obs,
+        }
+        obs, info = nxt, nxt_info
+        if terminated:
+            return

@@ -1,0 +1,66 @@
+"""One process per campaign: an fcntl lock on `<run>/lock` naming its holder (DESIGN.md section 3).
+
+The kernel releases an flock when its holder dies, so a stale lock file from a killed process is simply
+taken over; its old contents only serve the message shown to a second, refused process.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import socket
+import time
+from pathlib import Path
+
+from mdarqn_cli.errors import UserError
+
+
+class CampaignLocked(UserError):
+    """Another live process holds this campaign."""
+
+
+class CampaignLock:
+    """Context manager holding the campaign's lock for the life of this process's work."""
+
+    def __init__(self, run_dir: Path):
+        self.path = Path(run_dir) / "lock"
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _read_holder(fd)
+            os.close(fd)
+            raise CampaignLocked(
+                f"{self.path.parent}: campaign is in use by pid {holder.get('pid', '?')} on "
+                f"{holder.get('host', '?')} since {holder.get('since', '?')}; wait for it or stop it") from None
+        info = {"pid": os.getpid(), "host": socket.gethostname(),
+                "since": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(info) + "\n").encode(), 0)
+        os.fsync(fd)
+        self._fd = fd
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> CampaignLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def _read_holder(fd: int) -> dict:
+    try:
+        raw = os.pread(fd, 4096, 0).decode(errors="replace")
+        return json.loads(raw) if raw.strip() else {}
+    except (OSError, ValueError):
+        return {}

@@ -1,0 +1,38 @@
+"""Stage `augment`: the day's augmentation plan (paper V-E; DESIGN.md section 4).
+
+Two variants per experience (random crop; mirrored random crop) or, with `augment.enabled: false`, one
+centre crop. Only the plan is stored; the replay memory cuts the crops when it reads the frames.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.data.augment import make_plan
+from mdarqn_cli.seeding import rng_for
+
+NAME = "augment"
+FORMAT = 1
+PLAN = "plan.npz"
+
+
+def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
+    return {"augment": cfg.augment.enabled, "seed": cfg.seed}
+
+
+def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
+    return {"collect": (day, "collect")}
+
+
+def run(ctx) -> dict[str, Any]:
+    from mdarqn_cli.data.logs import InteractionLogReader
+    from mdarqn_cli.protocol.stages.collect import LOG
+
+    n = len(InteractionLogReader(ctx.input("collect") / LOG))
+    plan = make_plan(np.arange(n), ctx.cfg.augment.enabled, rng_for(ctx.cfg.seed, ctx.day, NAME))
+    plan.validate(n_steps=n)
+    plan.save(ctx.work / PLAN)
+    return {"experiences": n, "variants": len(plan), "mirrored": int(plan.mirror.sum())}

@@ -1,0 +1,162 @@
+"""Stage `learn`: a day of DQN updates per stream (DESIGN.md section 4; Mnih et al. 2015 as the authors ran it).
+
+`passes` times, draw a mini buffer of `mini_buffer` samples uniformly from the replay memory (the
+`replay_capacity` most recent experiences across days) and walk it in minibatches of `minibatch`:
+10 x 2000 / 25 = 800 updates per stream per day at paper scale. Each stream learns from its own modality
+with the same sampled experiences.
+
+In-stage checkpoint every `learn.checkpoint_every` updates: one safetensors file holding the agent (online,
+target, optimizer), the update counter, the current mini buffer, the generator state and the length of
+metrics.jsonl, replaced atomically, so a resume continues bit-exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
+from mdarqn_cli.seeding import rng_for
+
+NAME = "learn"
+FORMAT = 1
+CHECKPOINT = "checkpoint.safetensors"
+METRICS = "metrics.jsonl"
+
+
+def memory_days(cfg: CampaignConfig, day: int) -> list[int]:
+    """The days whose experiences can be in the replay memory on `day` (most recent `replay_capacity`)."""
+    days, steps = [], 0
+    for d in range(day, 0, -1):
+        days.append(d)
+        steps += cfg.steps_on(d)
+        if steps >= cfg.learn.replay_capacity + 1:
+            break
+    return sorted(days)
+
+
+def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
+    return {**agent_slice(cfg), "learn": asdict(cfg.learn), "memory_days": memory_days(cfg, day)}
+
+
+def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
+    out: dict[str, tuple[int, str]] = {}
+    for d in memory_days(cfg, day):
+        out[f"collect_{d}"] = (d, "collect")
+        out[f"augment_{d}"] = (d, "augment")
+    if day > 1:
+        out["update_target"] = (day - 1, "update_target")
+    return out
+
+
+def _checkpoint(path: Path, agent, updates: int, rows: np.ndarray, rng: np.random.Generator,
+                metrics_len: int) -> None:
+    import torch
+    from safetensors.torch import save_file
+
+    tensors = {f"agent.{k}": v.detach().contiguous().cpu() for k, v in agent.full_state().items()}
+    rng_bytes = np.frombuffer(json.dumps(rng.bit_generator.state).encode(), dtype=np.uint8).copy()
+    tensors.update({
+        "progress.updates": torch.tensor([updates], dtype=torch.int64),
+        "progress.rows": torch.from_numpy(rows.astype(np.int64)),
+        "progress.rng": torch.from_numpy(rng_bytes),
+        "progress.metrics_len": torch.tensor([metrics_len], dtype=torch.int64),
+    })
+    tmp = path.with_name("." + path.name + ".tmp")
+    save_file(tensors, str(tmp))
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _restore(path: Path, agent) -> tuple[int, np.ndarray, np.random.Generator, int]:
+    from safetensors.torch import load_file
+
+    t = load_file(str(path))
+    agent.load_full_state({k[len("agent."):]: v for k, v in t.items() if k.startswith("agent.")})
+    bg = np.random.PCG64()
+    bg.state = json.loads(bytes(t["progress.rng"].numpy()).decode())
+    return (int(t["progress.updates"][0]), t["progress.rows"].numpy().copy(), np.random.Generator(bg),
+            int(t["progress.metrics_len"][0]))
+
+
+def build_memory(ctx):
+    from mdarqn_cli.data.augment import AugmentationPlan
+    from mdarqn_cli.data.replay import ReplayMemory
+    from mdarqn_cli.protocol.stages.augment import PLAN
+    from mdarqn_cli.protocol.stages.collect import LOG
+
+    memory = ReplayMemory(capacity=ctx.cfg.learn.replay_capacity)
+    for d in memory_days(ctx.cfg, ctx.day):
+        memory.add_day(ctx.input(f"collect_{d}") / LOG, AugmentationPlan.load(ctx.input(f"augment_{d}") / PLAN))
+    return memory
+
+
+def to_stream_batches(raw: dict[str, np.ndarray], streams: list[str], depth_max_mm: int) -> dict[str, dict]:
+    """Replay batch (raw crops) -> one scaled tensor batch per stream (the same experiences)."""
+    import torch
+
+    from mdarqn_cli.data.augment import to_network_input
+
+    a = torch.from_numpy(np.asarray(raw["a"], dtype=np.int64))
+    r = torch.from_numpy(np.asarray(raw["r"], dtype=np.float32))
+    return {m: {"s": torch.from_numpy(to_network_input(raw[f"s_{m}"], m, depth_max_mm)),
+                "s_next": torch.from_numpy(to_network_input(raw[f"s_next_{m}"], m, depth_max_mm)),
+                "a": a, "r": r} for m in streams}
+
+
+def run(ctx) -> dict[str, Any]:
+    cfg, work = ctx.cfg, ctx.work
+    lc = cfg.learn
+    streams = list(cfg.agent.streams)
+    agent = load_agent(cfg, ctx.input("update_target") / AGENT_STATE if ctx.day > 1 else None)
+    memory = build_memory(ctx)
+    per_pass = max(1, lc.mini_buffer // lc.minibatch)
+    total = lc.passes * per_pass
+    ckpt, metrics_path = work / CHECKPOINT, work / METRICS
+    if ckpt.exists():
+        updates, rows, rng, metrics_len = _restore(ckpt, agent)
+        with open(metrics_path, "r+b") as f:
+            f.truncate(metrics_len)
+    else:
+        updates, rows, rng, metrics_len = 0, np.zeros(0, np.int64), rng_for(cfg.seed, ctx.day, NAME), 0
+        metrics_path.write_bytes(b"")
+    sums: dict[str, list[float]] = {m: [0.0, 0.0] for m in streams}
+    with open(metrics_path, "ab") as mf, ctx.progress(f"day {ctx.day} learn", total=total,
+                                                      completed=updates) as bar:
+        while updates < total:
+            k = updates % per_pass
+            if k == 0:
+                rows = memory.sample(lc.mini_buffer, rng)
+            batch = to_stream_batches(memory.batch(rows[k * lc.minibatch:(k + 1) * lc.minibatch], streams),
+                                      streams, cfg.depth_max_mm)
+            out = agent.update(batch)
+            updates += 1
+            line = {"update": updates, **{m: {"td_loss": float(out[m]["td_loss"]),
+                                              "mean_max_q": float(out[m]["mean_max_q"])} for m in streams}}
+            mf.write((json.dumps(line, sort_keys=True) + "\n").encode())
+            bar.advance(1)
+            if updates % lc.checkpoint_every == 0 and updates < total:
+                mf.flush()
+                os.fsync(mf.fileno())
+                _checkpoint(ckpt, agent, updates, rows, rng, mf.tell())
+    from mdarqn_cli.protocol.stages.common import save_agent_state
+
+    save_agent_state(agent, work / AGENT_STATE)
+    agent.save_weights(str(work / "online"))
+    if ckpt.exists():
+        ckpt.unlink()
+    for line in metrics_path.read_text().splitlines():
+        rec = json.loads(line)
+        for m in streams:
+            sums[m][0] += rec[m]["td_loss"]
+            sums[m][1] += rec[m]["mean_max_q"]
+    return {"updates": total, "experiences": len(memory),
+            **{f"{m}_td_loss": round(sums[m][0] / total, 6) for m in streams},
+            **{f"{m}_mean_max_q": round(sums[m][1] / total, 6) for m in streams}}

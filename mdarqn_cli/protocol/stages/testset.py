@@ -1,0 +1,58 @@
+"""The campaign's held-out test set (paper VI: 560 steps, 4480 frames per modality), made once.
+
+Scenes come from seeds of their own stream (stage `testset`), so none is seen while collecting. The
+behaviour policy is uniform over the four actions, so the scenes' people are met in every state of
+engagement; each step stores the observation and the oracle's acceptable set and best action.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.protocol.stages.common import make_sim
+from mdarqn_cli.seeding import int_seed_for, rng_for
+
+NAME = "testset"
+FORMAT = 1
+LOG = "testset.mcap"
+
+
+def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
+    return {"seed": cfg.seed, "env_sim": dict(cfg.env.sim), "test_steps": cfg.evaluate.test_steps,
+            "episode_steps": cfg.collect.episode_steps, "reward": asdict(cfg.reward)}
+
+
+def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
+    return {}
+
+
+def run(ctx) -> dict[str, Any]:
+    from mdarqn_cli.data.logs import InteractionLogWriter
+
+    cfg = ctx.cfg
+    n, e = cfg.evaluate.test_steps, cfg.collect.episode_steps
+    env = make_sim(cfg)
+    acceptable_hs = 0
+    try:
+        with InteractionLogWriter(ctx.work / LOG, {"campaign": ctx.run.root.name, "stage": NAME}) as w, \
+                ctx.progress("test set", total=n) as bar:
+            for ep, start in enumerate(range(0, n, e)):
+                rng = rng_for(cfg.seed, 0, NAME, ep)
+                obs, info = env.reset(seed=int_seed_for(cfg.seed, 0, NAME, 1_000_000 + ep))
+                for t in range(start, min(start + e, n)):
+                    action = int(rng.integers(0, 4))
+                    nxt, reward, _, _, nxt_info = env.step(action)
+                    acceptable_hs += 3 in info["oracle"]["acceptable"]
+                    w.write_step({"day": 0, "step": t, "episode": ep, "action": action, "greedy": False,
+                                  "reward": float(reward), "epsilon": 1.0, "q_fused": None, "q": None,
+                                  "attention_mark": None, "robot_pose": info.get("robot_pose"),
+                                  "oracle": info["oracle"], "rewards": [float(r) for r in info["rewards"]],
+                                  "handshake": (nxt_info.get("outcome") or {}).get("handshake"),
+                                  "logged_only": False}, obs["gray"], obs["depth"])
+                    bar.advance(1)
+                    obs, info = nxt, nxt_info
+    finally:
+        env.close()
+    return {"steps": n, "handshake_acceptable": acceptable_hs}
