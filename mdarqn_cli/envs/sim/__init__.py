@@ -1,0 +1,23 @@
+"""The simulated public place (MuJoCo): `SimConfig` and `SocialInteractionEnv` (DESIGN.md section 5).
+
+`SocialInteractionEnv` is imported on first use, so that reading a config does not load MuJoCo or GL.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from mdarqn_cli.envs.sim.config import LAYOUTS, SimConfig
+
+if TYPE_CHECKING:
+    from mdarqn_cli.envs.sim.env import SocialInteractionEnv
+
+__all__ = ["LAYOUTS", "SimConfig", "SocialInteractionEnv"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "SocialInteractionEnv":
+        from mdarqn_cli.envs.sim.env import SocialInteractionEnv
+
+        return SocialInteractionEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

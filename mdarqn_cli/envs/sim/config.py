@@ -1,0 +1,144 @@
+"""Configuration of the simulated public place (DESIGN.md section 5; issue 3, "Simulated environment").
+
+Every number that shapes the world lives here, with a default, so that a campaign's frozen config says
+exactly which world its robot lived in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from mdarqn_cli.errors import UserError
+
+LAYOUTS: tuple[str, ...] = ("cafeteria", "common_room", "entrance", "corridor")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The world's parameters; `SimConfig.from_dict` builds one from a plain dict (unknown keys rejected)."""
+
+    # -- scenes ------------------------------------------------------------------------------------------
+    layouts: tuple[str, ...] = LAYOUTS
+    max_people: int = 6
+    #: Decisions before the scene is redrawn; the env then returns truncated=True and expects reset().
+    scene_steps: int = 60
+    #: Camera frames per second; 8 frames per decision (paper IV: 8 most recent frames).
+    frame_rate: float = 10.0
+    #: Expected arrivals per decision while fewer than max_people are present.
+    arrival_rate: float = 0.12
+    #: Shares of the behaviours a new arrival starts with: passing, approaching, photo, group.
+    arrival_mix: tuple[float, float, float, float] = (0.55, 0.2, 0.1, 0.15)
+
+    # -- the depth sensor (Kinect-like) and camera --------------------------------------------------------
+    depth_near_mm: int = 500
+    depth_far_mm: int = 4500
+    camera_height_m: float = 1.2
+    fovy_deg: float = 44.0
+    yaw_limit_rad: float = 1.57
+    pitch_min_rad: float = -0.70
+    pitch_max_rad: float = 0.60
+
+    # -- people --------------------------------------------------------------------------------------------
+    walk_speed: tuple[float, float] = (0.8, 1.4)
+    height_m: tuple[float, float] = (1.50, 1.90)
+    #: Social-force model (Helbing & Molnar 1995): relaxation time, repulsion strength and range.
+    sf_tau: float = 0.5
+    sf_strength: float = 2.0
+    sf_range: float = 0.3
+    #: Distance at which an approaching person stops in front of the robot.
+    stand_distance_m: tuple[float, float] = (0.75, 0.95)
+    #: How far a person notices the robot, and the half-angle of their field of view.
+    sight_range_m: float = 6.0
+    sight_half_angle_rad: float = 1.4
+
+    # -- engagement ---------------------------------------------------------------------------------------
+    look_gain: float = 0.22
+    wave_gain: float = 0.38
+    engagement_decay: float = 0.90
+    #: Engagement above which a passer-by or group member turns to approach the robot.
+    approach_threshold: float = 0.45
+    #: Engagement below which an engaged person gives up and walks away.
+    leave_threshold: float = 0.12
+    #: Engagement lost by a failed handshake, and by a person whose photo was interrupted.
+    failure_annoyance: float = 0.25
+    photo_annoyance: float = 1.0
+    #: Decisions a person stands engaged before they may leave on their own.
+    patience_steps: tuple[int, int] = (4, 12)
+
+    # -- handshake success model: p = p_max * sigmoid((e - e_mid)/e_width) * closeness * facing -----------
+    hs_p_max: float = 0.95
+    hs_e_mid: float = 0.55
+    hs_e_width: float = 0.05
+    hs_reach_ok_m: float = 1.0
+    hs_reach_max_m: float = 1.45
+    hs_target_half_angle_rad: float = 0.6
+    #: Factor on p for someone who already shook hands (they avoid doing it again).
+    hs_already_shook: float = 0.05
+    #: The oracle calls a handshake acceptable when p reaches this.
+    hs_acceptable_p: float = 0.5
+
+    # -- stimuli ------------------------------------------------------------------------------------------
+    movement_threshold: int = 24
+    movement_min_pixels: int = 60
+    talk_probability: float = 0.35
+    greet_probability: float = 0.3
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Reject values that make no world; raise UserError naming the field."""
+        for name in self.layouts:
+            if name not in LAYOUTS:
+                raise UserError(f"sim.layouts: unknown layout {name!r} (known: {', '.join(LAYOUTS)})")
+        if not self.layouts:
+            raise UserError("sim.layouts: at least one layout is needed")
+        if not 0 <= self.max_people <= 6:
+            raise UserError(f"sim.max_people: {self.max_people} is outside 0..6")
+        if self.scene_steps < 1:
+            raise UserError(f"sim.scene_steps: {self.scene_steps} must be at least 1")
+        if self.frame_rate <= 0:
+            raise UserError(f"sim.frame_rate: {self.frame_rate} must be positive")
+        if not 0 < self.depth_near_mm < self.depth_far_mm <= 20000:
+            raise UserError("sim.depth_near_mm/depth_far_mm: need 0 < near < far <= 20000")
+        if len(self.arrival_mix) != 4 or min(self.arrival_mix) < 0 or sum(self.arrival_mix) <= 0:
+            raise UserError("sim.arrival_mix: four non-negative shares (passing, approaching, photo, group)")
+        if not 0 < self.engagement_decay <= 1:
+            raise UserError(f"sim.engagement_decay: {self.engagement_decay} is outside (0, 1]")
+        if not 0 <= self.hs_p_max <= 1:
+            raise UserError(f"sim.hs_p_max: {self.hs_p_max} is outside [0, 1]")
+        if self.hs_reach_ok_m >= self.hs_reach_max_m:
+            raise UserError("sim.hs_reach_ok_m must be below sim.hs_reach_max_m")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> SimConfig:
+        """Build from a plain dict (YAML); unknown keys are a UserError naming the key."""
+        d = dict(d or {})
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        for key in d:
+            if key not in known:
+                raise UserError(f"sim: unknown key {key!r}")
+        kwargs: dict[str, Any] = {}
+        for key, value in d.items():
+            default = known[key].default
+            if isinstance(default, tuple):
+                if not isinstance(value, list | tuple):
+                    raise UserError(f"sim.{key}: expected a list, got {value!r}")
+                value = tuple(value)
+            kwargs[key] = value
+        try:
+            return cls(**kwargs)
+        except TypeError as exc:
+            raise UserError(f"sim: {exc}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain dict (tuples as lists) that `from_dict` reads back."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @property
+    def frame_dt(self) -> float:
+        """Seconds between two camera frames."""
+        return 1.0 / self.frame_rate
+

@@ -1,0 +1,152 @@
+"""`SocialInteractionEnv`: the simulated public place as a gymnasium environment (DESIGN.md section 5).
+
+A decision plays out over 8 camera frames at 10 frames/s (paper IV: a state is the 8 most recent
+frames); those frames, grey uint8 and depth uint16 millimetres, are the next state. `info` always
+describes the state in the returned observation, i.e. the next decision: its oracle, the counterfactual
+reward of each action (outcomes are pre-drawn), the robot pose, stimuli for non-greedy steering
+(paper V-B) and the scene. After `scene_steps` decisions the scene is redrawn: the step returns
+truncated=True and the caller resets.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mdarqn_cli.constants import FRAMES, HANDSHAKE, HEIGHT, N_ACTIONS, WAIT, WIDTH  # noqa: E402
+from mdarqn_cli.envs.sim import task  # noqa: E402
+from mdarqn_cli.envs.sim.config import SimConfig  # noqa: E402
+from mdarqn_cli.envs.sim.people import Crowd, PeopleIndex, wrap, write_people  # noqa: E402
+from mdarqn_cli.envs.sim.renderer import GreyDepthRenderer  # noqa: E402
+from mdarqn_cli.envs.sim.robot import Robot  # noqa: E402
+from mdarqn_cli.envs.sim.scene import ScenePool, build_xml, draw_layout  # noqa: E402
+
+
+class SocialInteractionEnv(gym.Env):
+    """A Pepper-like robot among 0-6 people who behave and react; actions 0 wait, 1 look, 2 wave,
+    3 handshake; reward +1 successful handshake, -failure_penalty unsuccessful, 0 otherwise (paper V-C)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: SimConfig | None = None, failure_penalty: float = 0.1) -> None:
+        self.config = config or SimConfig()
+        self.failure_penalty = float(failure_penalty)
+        self.observation_space = gym.spaces.Dict({
+            "gray": gym.spaces.Box(0, 255, (FRAMES, HEIGHT, WIDTH), np.uint8),
+            "depth": gym.spaces.Box(0, np.iinfo(np.uint16).max, (FRAMES, HEIGHT, WIDTH), np.uint16),
+        })
+        self.action_space = gym.spaces.Discrete(N_ACTIONS)
+        self.model = mujoco.MjModel.from_xml_string(build_xml(self.config))
+        self.data = mujoco.MjData(self.model)
+        self._pool = ScenePool(self.model)
+        self._index = PeopleIndex(self.model)
+        self.robot = Robot(self.config, self.model)
+        self.crowd = Crowd(self.config)
+        self._renderer: GreyDepthRenderer | None = None
+        self._rng: np.random.Generator | None = None
+        self._episode = -1
+        self._steps = 0
+        self._layout = ""
+        self._decision: dict = {}
+
+    # -- gymnasium API ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Draw a new scene; with a seed, restart the world's random stream (it fully determines what
+        follows). Without one, the next scene of the current stream. s_0: 8 frames of the robot idling."""
+        super().reset(seed=seed)
+        if seed is not None or self._rng is None:
+            self._rng = np.random.Generator(np.random.PCG64(0 if seed is None else int(seed)))
+            self._episode = -1
+        self._episode += 1
+        rng = self._rng
+        cfg = self.config
+        self._layout = str(cfg.layouts[int(rng.integers(len(cfg.layouts)))])
+        layout = draw_layout(self._layout, rng)
+        self._pool.apply(layout, rng)
+        self.robot.reset()
+        self.crowd.reset(layout, rng)
+        self._steps = 0
+        obs = self._play(WAIT)
+        self.crowd.end_step(rng)
+        return obs, self._next_decision(obs)
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        """Play `action` over 8 frames; the frames are the next state (see the module docstring)."""
+        if self._rng is None:
+            raise RuntimeError("step() before reset()")
+        if not self.action_space.contains(int(action)):
+            raise ValueError(f"action {action!r} is not one of 0..{N_ACTIONS - 1}")
+        action = int(action)
+        d = self._decision
+        reward = d["rewards"][action]
+        success = action == HANDSHAKE and reward > 0
+        self.robot.apply_steering()
+        self.crowd.react(action, d["yaw"], d["target"], success, self._rng)
+        obs = self._play(action)
+        self.crowd.end_step(self._rng)
+        self._steps += 1
+        info = self._next_decision(obs)
+        shake = None if action != HANDSHAKE else ("success" if success else "failure")
+        info["outcome"] = {"action": action, "handshake": shake}
+        return obs, reward, False, self._steps >= self.config.scene_steps, info
+
+    def steer(self, yaw: float, pitch: float) -> None:
+        """Relative body-yaw / head-pitch turn (radians; yaw > 0 left, pitch > 0 up), applied at the start
+        of the next step and clamped to the joint limits (attention steering, paper eq. 8)."""
+        self.robot.steer(yaw, pitch)
+
+    def close(self) -> None:
+        """Free the GL context (with its own context current, FACTS.md)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- internals -----------------------------------------------------------------------------------
+    def _play(self, action: int) -> dict:
+        """Advance people and robot through 8 frames of `action`, rendering each."""
+        if self._renderer is None:
+            self._renderer = GreyDepthRenderer(self.model, "head", self.config.depth_near_mm,
+                                               self.config.depth_far_mm)
+        gray = np.empty((FRAMES, HEIGHT, WIDTH), np.uint8)
+        depth = np.empty((FRAMES, HEIGHT, WIDTH), np.uint16)
+        dt = self.config.frame_dt
+        for f in range(FRAMES):
+            self.crowd.advance(dt)
+            self.robot.write(self.data, action, f, FRAMES)
+            write_people(self.crowd, self.model, self.data, self._index)
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_camlight(self.model, self.data)
+            self._renderer.render(self.data, gray[f], depth[f])
+        return {"gray": gray, "depth": depth}
+
+    def _next_decision(self, obs: dict) -> dict:
+        """Pre-draw the outcome of the coming decision and describe it (the returned info)."""
+        yaw = self.robot.yaw
+        target = task.handshake_target(self.crowd, yaw)
+        p = task.success_probability(self.config, target)
+        u = float(self._rng.random())
+        rewards = task.rewards(p, u, self.failure_penalty)
+        self._decision = {"yaw": yaw, "target": target, "rewards": rewards}
+        sound = self.crowd.sound
+        return {
+            "oracle": task.oracle(self.crowd, yaw, p),
+            "rewards": list(rewards),
+            "robot_pose": self.robot.pose(),
+            "stimuli": {"movement": self._movement(obs["gray"]),
+                        "sound": None if sound is None else {"direction": wrap(sound["direction"] - yaw)}},
+            "scene": {"layout": self._layout, "people": self.crowd.count(), "episode": self._episode},
+            "handshake_p": p,
+        }
+
+    def _movement(self, gray: np.ndarray) -> list[float] | None:
+        """Centroid (x, y) in 320x240 pixels of what changed between the first and last frame."""
+        moved = np.abs(gray[-1].astype(np.int16) - gray[0].astype(np.int16)) > self.config.movement_threshold
+        ys, xs = np.nonzero(moved)
+        if len(xs) < self.config.movement_min_pixels:
+            return None
+        return [float(xs.mean()), float(ys.mean())]

@@ -1,0 +1,413 @@
+"""People in the public place: behaviours, social-force walking, engagement and reactions.
+
+Behaviours (DESIGN.md section 5): passing by, approaching the robot, standing engaged and facing it,
+walking away, standing and taking a photo, talking in groups. Walking follows the social-force model
+(Helbing & Molnar 1995): relaxation toward a desired velocity plus exponential repulsion from other
+people, the robot and furniture. A person's hidden state shows in the pixels: where they stand, which
+way they face (the torso is wider than deep, hair at the back of the head), and their arms (a hand held
+out when ready to shake hands, arms up to the face for a photo, a wave back, gestures while talking).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mdarqn_cli.constants import HANDSHAKE, LOOK, WAVE
+from mdarqn_cli.envs.sim.config import SimConfig
+from mdarqn_cli.envs.sim.scene import HIDDEN_Z, PERSON_HEIGHT, Layout
+
+PASSING, APPROACHING, ENGAGED, LEAVING, PHOTO, GROUP = (
+    "passing", "approaching", "engaged", "leaving", "photo", "group")
+WALKING = (PASSING, APPROACHING, LEAVING)
+#: Arm joints per side in the order of the MJCF: shoulder flexion, shoulder abduction, elbow flexion.
+JOINTS = ("rsf", "rsa", "re", "lsf", "lsa", "le", "rhip", "lhip")
+
+
+def wrap(a: float) -> float:
+    """An angle in (-pi, pi]."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class Person:
+    """The hidden state of one person slot."""
+
+    slot: int
+    active: bool = False
+    pos: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    heading: float = 0.0
+    speed: float = 1.0
+    height: float = PERSON_HEIGHT
+    behaviour: str = PASSING
+    goal: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    face_point: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    engagement: float = 0.0
+    shook: bool = False
+    timer: int = 0
+    age: int = 0
+    phase: float = 0.0
+    wave_back: int = 0
+    shaking: bool = False
+    joints: np.ndarray = field(default_factory=lambda: np.zeros(len(JOINTS)))
+    patience: int = 8
+    #: Shirt, trousers, skin, hair shades; `dressed` is False until the model shows this person's looks.
+    shades: np.ndarray = field(default_factory=lambda: np.full(4, 0.5))
+    dressed: bool = False
+
+    def distance(self) -> float:
+        """Distance to the robot (at the origin)."""
+        return float(math.hypot(self.pos[0], self.pos[1]))
+
+    def bearing(self) -> float:
+        """Direction of this person seen from the robot (world yaw)."""
+        return math.atan2(self.pos[1], self.pos[0])
+
+    def facing(self) -> float:
+        """cos of the angle between this person's heading and the direction to the robot (1 = facing)."""
+        return math.cos(wrap(self.heading - math.atan2(-self.pos[1], -self.pos[0])))
+
+    def readiness(self, cfg: SimConfig) -> float:
+        """How far the right hand is held out, 0..1: an engaged, close person who has not yet shaken hands."""
+        if self.behaviour != ENGAGED or self.shook or self.distance() > cfg.hs_reach_max_m + 0.2:
+            return 0.0
+        return float(np.clip((self.engagement - (cfg.hs_e_mid - 0.1)) / 0.15, 0.0, 1.0))
+
+
+class Crowd:
+    """Up to six people, their behaviours and their reactions to the robot's actions."""
+
+    def __init__(self, cfg: SimConfig) -> None:
+        self.cfg = cfg
+        self.people = [Person(slot=i) for i in range(6)]
+        self.layout: Layout | None = None
+        self._boxes = np.zeros((0, 4))
+        self.sound: dict | None = None
+        self.time = 0.0
+
+    # -- scene set-up -------------------------------------------------------------------------------------
+    def reset(self, layout: Layout, rng: np.random.Generator) -> None:
+        """Empty the place and draw its first 0..max_people people."""
+        self.layout = layout
+        self._boxes = np.array([(b.x - b.hx, b.x + b.hx, b.y - b.hy, b.y + b.hy) for b in layout.furniture]
+                               or np.zeros((0, 4)))
+        for p in self.people:
+            p.active = False
+        self.time = 0.0
+        n = int(rng.integers(0, self.cfg.max_people + 1))
+        mix = np.array([0.35, 0.15, 0.2, 0.1, 0.2])
+        while self.count() < n:
+            kind = (PASSING, APPROACHING, ENGAGED, PHOTO, GROUP)[int(rng.choice(5, p=mix / mix.sum()))]
+            self._spawn(kind, rng, initial=True, room=n - self.count())
+
+    def count(self) -> int:
+        """People present."""
+        return sum(p.active for p in self.people)
+
+    def active(self) -> list[Person]:
+        """The people present, in slot order."""
+        return [p for p in self.people if p.active]
+
+    def _free_slot(self) -> Person | None:
+        for p in self.people[: self.cfg.max_people]:
+            if not p.active:
+                return p
+        return None
+
+    def _free_point(self, rng: np.random.Generator, r_min: float, r_max: float, half_angle: float,
+                    yaw: float = 0.0) -> np.ndarray:
+        """A point r_min..r_max from the robot within half_angle of yaw, clear of furniture and people."""
+        x0, x1, y0, y1 = self.layout.bounds
+        pt = np.array([r_min, 0.0])
+        for _ in range(30):
+            r, a = rng.uniform(r_min, r_max), yaw + rng.uniform(-half_angle, half_angle)
+            pt = np.array([r * math.cos(a), r * math.sin(a)])
+            inside = x0 + 0.4 < pt[0] < x1 - 0.4 and y0 + 0.4 < pt[1] < y1 - 0.4
+            if inside and self._clearance(pt) > 0.45 and all(
+                    np.hypot(*(pt - q.pos)) > 0.7 for q in self.active()):
+                return pt
+        return pt
+
+    def _clearance(self, pt: np.ndarray) -> float:
+        if not len(self._boxes):
+            return 10.0
+        b = self._boxes
+        dx = np.maximum(np.maximum(b[:, 0] - pt[0], pt[0] - b[:, 1]), 0.0)
+        dy = np.maximum(np.maximum(b[:, 2] - pt[1], pt[1] - b[:, 3]), 0.0)
+        return float(np.min(np.hypot(dx, dy)))
+
+    def _entry(self, rng: np.random.Generator, away_from: np.ndarray | None = None) -> np.ndarray:
+        pts = np.array(self.layout.entry_points())
+        if away_from is not None:
+            far = np.hypot(*(pts - away_from).T) > 3.0
+            pts = pts[far] if far.any() else pts
+        return pts[int(rng.integers(len(pts)))].copy()
+
+    def _new_person(self, p: Person, rng: np.random.Generator) -> None:
+        cfg = self.cfg
+        p.active, p.shook, p.wave_back, p.shaking, p.age, p.timer = True, False, 0, False, 0, 0
+        p.dressed = False
+        p.joints = np.zeros(len(JOINTS))
+        p.speed = float(rng.uniform(*cfg.walk_speed))
+        p.height = float(rng.uniform(*cfg.height_m))
+        p.phase = float(rng.uniform(0, 2 * math.pi))
+        p.vel = np.zeros(2)
+        p.engagement = float(rng.uniform(0.0, 0.2))
+        p.shades = rng.uniform([0.1, 0.1, 0.55, 0.05], [0.95, 0.7, 0.85, 0.45])  # shirt, legs, skin, hair
+
+    def _spawn(self, kind: str, rng: np.random.Generator, initial: bool, room: int = 6) -> None:
+        """One arrival (or, for a group, two or three)."""
+        cfg = self.cfg
+        if kind == GROUP:
+            size = int(min(rng.integers(2, 4), room))
+            if size < 2:
+                kind = PASSING
+            else:
+                centre = self._free_point(rng, 2.5, 4.5, 0.9)
+                members = []
+                for k in range(size):
+                    p = self._free_slot()
+                    if p is None:
+                        break
+                    self._new_person(p, rng)
+                    a = 2 * math.pi * k / size + rng.uniform(-0.3, 0.3)
+                    p.pos = centre + 0.55 * np.array([math.cos(a), math.sin(a)])
+                    p.behaviour, p.face_point = GROUP, centre.copy()
+                    p.heading = math.atan2(*(centre - p.pos)[::-1])
+                    p.timer = int(rng.integers(15, 60))
+                    members.append(p)
+                return
+        p = self._free_slot()
+        if p is None:
+            return
+        self._new_person(p, rng)
+        if kind == PASSING:
+            p.pos = self._entry(rng) if not initial else self._free_point(rng, 1.8, 6.0, 1.2)
+            p.goal = self._entry(rng, away_from=p.pos)
+            p.behaviour = PASSING
+        elif kind == APPROACHING:
+            p.pos = self._entry(rng) if not initial else self._free_point(rng, 2.5, 5.5, 1.0)
+            p.engagement = float(rng.uniform(0.35, 0.6))
+            self._approach(p, rng)
+        elif kind == ENGAGED:
+            p.pos = self._free_point(rng, 0.9, 1.6, 0.5)
+            p.behaviour, p.face_point = ENGAGED, np.zeros(2)
+            p.engagement = float(rng.uniform(0.2, 0.75))
+            p.timer = int(rng.integers(*cfg.patience_steps))
+        elif kind == PHOTO:
+            p.pos = self._free_point(rng, 1.8, 3.5, 0.6)
+            p.behaviour, p.face_point = PHOTO, np.zeros(2)
+            p.timer = int(rng.integers(3, 9))
+        p.heading = (math.atan2(*(p.goal - p.pos)[::-1]) if p.behaviour in WALKING
+                     else math.atan2(-p.pos[1], -p.pos[0]))
+
+    def _approach(self, p: Person, rng: np.random.Generator, yaw: float = 0.0) -> None:
+        p.behaviour = APPROACHING
+        p.goal = self._free_point(rng, *self.cfg.stand_distance_m, 0.35, yaw)
+        p.patience = int(rng.integers(*self.cfg.patience_steps))
+        p.age = 0
+
+    def _leave(self, p: Person, rng: np.random.Generator) -> None:
+        p.behaviour = LEAVING
+        p.goal = self._entry(rng, away_from=np.zeros(2))
+        p.age = 0
+
+    # -- perception by people --------------------------------------------------------------------------------
+    def sees_robot(self, p: Person) -> bool:
+        """The robot is within this person's sight range and field of view."""
+        away = math.acos(max(-1.0, min(1.0, p.facing())))
+        return p.distance() < self.cfg.sight_range_m and away < self.cfg.sight_half_angle_rad
+
+    def proximity(self, p: Person) -> float:
+        """How strongly a gesture reaches someone: 1 at 1 m, fading to 0.2 at 5 m."""
+        return float(np.clip(1.2 - p.distance() / 5.0, 0.2, 1.0))
+
+    # -- the robot's actions ------------------------------------------------------------------------------
+    def react(self, action: int, yaw: float, target: Person | None, success: bool,
+              rng: np.random.Generator) -> None:
+        """People react at the start of a step to the action the robot now plays (DESIGN.md section 5)."""
+        cfg = self.cfg
+        for p in self.active():
+            seen = self.sees_robot(p)
+            if p.behaviour == PHOTO and seen and action in (WAVE, HANDSHAKE):
+                p.engagement = max(0.0, p.engagement - cfg.photo_annoyance)
+                self._leave(p, rng)
+                continue
+            if action == LOOK and seen and abs(wrap(p.bearing() - yaw)) < 0.55:
+                p.engagement = min(1.0, p.engagement + cfg.look_gain * self.proximity(p))
+            elif action == WAVE and seen:
+                p.engagement = min(1.0, p.engagement + cfg.wave_gain * self.proximity(p))
+                if not p.shook and p.behaviour != LEAVING:
+                    p.wave_back = 6
+            if (action in (LOOK, WAVE) and p.behaviour in (PASSING, GROUP) and not p.shook
+                    and p.engagement > cfg.approach_threshold and rng.random() < 0.8):
+                self._approach(p, rng, yaw)
+        if action == HANDSHAKE and target is not None:
+            if success:
+                target.shook, target.shaking, target.timer = True, True, 2
+            else:
+                target.engagement = max(0.0, target.engagement - cfg.failure_annoyance)
+
+    def end_step(self, rng: np.random.Generator) -> None:
+        """Engagement decays, behaviours change, people leave and arrive (once per decision)."""
+        cfg = self.cfg
+        self.sound = None
+        loudest = 0.0
+        for p in self.active():
+            p.engagement *= cfg.engagement_decay
+            p.shaking = False
+            p.age += 1
+            p.timer -= 1
+            b = p.behaviour
+            if b == PASSING and self.sees_robot(p) and not p.shook and rng.random() < 0.04:
+                p.engagement = max(p.engagement, float(rng.uniform(0.4, 0.6)))
+                self._approach(p, rng)
+            elif b == ENGAGED:
+                if p.engagement < cfg.leave_threshold or (p.timer <= 0 and (p.shook or rng.random() < 0.4)):
+                    self._leave(p, rng)
+            elif b in (PHOTO, GROUP) and p.timer <= 0:
+                self._leave(p, rng)
+            elif b in WALKING and (p.age > 40 or (b != APPROACHING and np.hypot(*(p.goal - p.pos)) < 0.4)):
+                p.active = False
+            loud = 0.0
+            if b == GROUP and rng.random() < cfg.talk_probability:
+                loud = 1.0 / max(p.distance(), 0.5)
+            elif b == APPROACHING and rng.random() < cfg.greet_probability:
+                loud = 1.5 / max(p.distance(), 0.5)
+            if loud > loudest:
+                loudest, self.sound = loud, {"direction": p.bearing()}
+        if self.count() < cfg.max_people and rng.random() < cfg.arrival_rate:
+            mix = np.array(cfg.arrival_mix, dtype=float)
+            kind = (PASSING, APPROACHING, PHOTO, GROUP)[int(rng.choice(4, p=mix / mix.sum()))]
+            self._spawn(kind, rng, initial=False, room=cfg.max_people - self.count())
+
+    # -- motion, one camera frame ---------------------------------------------------------------------
+    def advance(self, dt: float) -> None:
+        """Move everyone by one frame: social force for walkers, turning for those who stand."""
+        cfg = self.cfg
+        self.time += dt
+        present = self.active()
+        x0, x1, y0, y1 = self.layout.bounds
+        for p in present:
+            if p.behaviour in WALKING:
+                to_goal = p.goal - p.pos
+                dist = float(np.hypot(*to_goal))
+                want = p.speed * (min(1.0, dist / 0.6) if p.behaviour == APPROACHING else 1.0)
+                desired = to_goal / max(dist, 1e-6) * want
+                force = (desired - p.vel) / cfg.sf_tau
+                for q in present:
+                    if q is not p:
+                        force += self._repulse(p.pos - q.pos, 0.55)
+                if p.behaviour != APPROACHING or dist > 1.0:
+                    force += self._repulse(p.pos, 0.7)
+                force += self._obstacles(p.pos)
+                p.vel = p.vel + force * dt
+                sp = float(np.hypot(*p.vel))
+                if sp > 1.3 * p.speed:
+                    p.vel *= 1.3 * p.speed / sp
+                p.pos = p.pos + p.vel * dt
+                p.pos[0] = min(max(p.pos[0], x0 + 0.25), x1 - 0.25)
+                p.pos[1] = min(max(p.pos[1], y0 - 0.5), y1 + 0.5)
+                if p.behaviour == APPROACHING and dist < 0.12 and sp < 0.3:
+                    p.behaviour, p.face_point, p.vel = ENGAGED, np.zeros(2), np.zeros(2)
+                    p.timer = p.patience
+                if sp > 0.15:
+                    self._turn(p, math.atan2(p.vel[1], p.vel[0]), 6.0 * dt)
+                p.phase += dt * 2 * math.pi * sp / 1.3
+            else:
+                p.vel = np.zeros(2)
+                self._turn(p, math.atan2(*(p.face_point - p.pos)[::-1]), 3.0 * dt)
+            self._pose(p, dt)
+
+    def _repulse(self, d: np.ndarray, radius: float) -> np.ndarray:
+        dist = float(np.hypot(*d))
+        if dist > 2.5 or dist < 1e-6:
+            return np.zeros(2)
+        return self.cfg.sf_strength * math.exp((radius - dist) / self.cfg.sf_range) * d / dist
+
+    def _obstacles(self, pos: np.ndarray) -> np.ndarray:
+        if not len(self._boxes):
+            return np.zeros(2)
+        b = self._boxes
+        near = np.stack([np.clip(pos[0], b[:, 0], b[:, 1]), np.clip(pos[1], b[:, 2], b[:, 3])], axis=1)
+        d = pos - near
+        dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-3)
+        mag = self.cfg.sf_strength * np.exp((0.3 - dist) / self.cfg.sf_range) * (dist < 2.0)
+        return (d / dist[:, None] * mag[:, None]).sum(axis=0)
+
+    @staticmethod
+    def _turn(p: Person, target: float, max_step: float) -> None:
+        p.heading = wrap(p.heading + float(np.clip(wrap(target - p.heading), -max_step, max_step)))
+
+    def _pose(self, p: Person, dt: float) -> None:
+        """Arm and leg angles that show the person's state; eased toward their target each frame."""
+        t = self.time
+        target = np.array([0.05, 0.08, 0.15, 0.05, 0.08, 0.15, 0.0, 0.0])
+        if p.behaviour in WALKING:
+            s = math.sin(p.phase)
+            target[[0, 3]] = 0.35 * s, -0.35 * s
+            target[[6, 7]] = -0.45 * s, 0.45 * s
+            target[[2, 5]] = 0.3
+        elif p.behaviour == PHOTO:
+            target[:6] = (1.35, -0.3, 1.75, 1.35, -0.3, 1.75)
+        elif p.behaviour == GROUP:
+            target[0], target[2] = 0.35, 0.8 + 0.4 * math.sin(2.5 * t + p.slot)
+        if p.behaviour == ENGAGED:
+            x = 1.0 if p.shaking else p.readiness(self.cfg)
+            target[0], target[2] = 0.1 + 1.15 * x, 0.25 + 0.05 * x
+            if p.shaking:
+                target[2] += 0.15 * math.sin(12.0 * t)
+        if p.wave_back > 0:
+            p.wave_back -= 1
+            target[3:6] = (0.2, 2.6, 0.4 + 0.5 * math.sin(10.0 * t))
+        p.joints += np.clip(target - p.joints, -4.0 * dt * 2.5, 4.0 * dt * 2.5)
+
+
+class PeopleIndex:
+    """Where each person slot lives in the model: limb qpos addresses, its bodies and geoms (with their
+    nominal, height-1.72 placement, scaled per person) and its four materials."""
+
+    def __init__(self, model) -> None:  # noqa: ANN001 (mujoco.MjModel)
+        import mujoco
+
+        self.qpos, self.bodies, self.geoms, self.mats = [], [], [], []
+        self.body_pos, self.geom_pos, self.geom_size = [], [], []
+        for i in range(6):
+            root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"p{i}")
+            jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"p{i}_{j}") for j in JOINTS]
+            self.qpos.append(np.array([model.jnt_qposadr[j] for j in jid]))
+            rootid = model.body_rootid
+            bodies = np.array([b for b in range(model.nbody) if rootid[b] == root and b != root])
+            geoms = np.array([g for g in range(model.ngeom) if rootid[model.geom_bodyid[g]] == root])
+            self.bodies.append(bodies)
+            self.geoms.append(geoms)
+            self.body_pos.append(model.body_pos[bodies].copy())
+            self.geom_pos.append(model.geom_pos[geoms].copy())
+            self.geom_size.append(model.geom_size[geoms].copy())
+            self.mats.append(np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, f"p{i}_{part}")
+                                       for part in ("shirt", "legs", "skin", "hair")]))
+
+
+def write_people(crowd: Crowd, model, data, index: PeopleIndex) -> None:  # noqa: ANN001 (mujoco types)
+    """Put every slot's pose into the model: mocap position/heading and limb qpos; absent ones hidden.
+    A newly arrived person is first dressed: the template scaled to their height, their shades."""
+    for p in crowd.people:
+        i = p.slot
+        if p.active and not p.dressed:
+            k = p.height / PERSON_HEIGHT
+            model.body_pos[index.bodies[i]] = index.body_pos[i] * k
+            model.geom_pos[index.geoms[i]] = index.geom_pos[i] * k
+            model.geom_size[index.geoms[i]] = index.geom_size[i] * k
+            for m, shade in zip(index.mats[i], p.shades, strict=True):
+                model.mat_rgba[m] = (shade, shade * 0.97, shade * 0.94, 1.0)
+            p.dressed = True
+        if p.active:
+            data.mocap_pos[i] = (p.pos[0], p.pos[1], 0.0)
+            h = p.heading / 2
+            data.mocap_quat[i] = (math.cos(h), 0.0, 0.0, math.sin(h))
+            data.qpos[index.qpos[i]] = p.joints
+        else:
+            data.mocap_pos[i] = (0.0, 0.0, HIDDEN_Z)
