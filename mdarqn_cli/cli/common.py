@@ -25,8 +25,14 @@ class RichProgress:
         if self.quiet:
             yield _Silent()
             return
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), _RateColumn(),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

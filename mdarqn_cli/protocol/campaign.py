@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from mdarqn_cli import __version__
-from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict, to_yaml
+from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
 from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state

@@ -34,41 +34,62 @@ def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
 
 
 def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Greedy decisions on every test step; Table I metrics per stream and fused; overlay panels of the
+    first correct and the first wrong decisions (half each where both exist, Fig. 3 and 4)."""
     from mdarqn_cli.data.logs import InteractionLogReader
-    from mdarqn_cli.evaluation.overlays import overlay_png
     from mdarqn_cli.protocol.stages.testset import LOG
 
     cfg = ctx.cfg
     reader = InteractionLogReader(ctx.input("testset") / LOG)
     n, bs = len(reader), cfg.evaluate.batch
     chosen: dict[str, list[int]] = {"fused": []}
-    acceptable: list[list[int]] = []
-    (ctx.work / "attention").mkdir(exist_ok=True)
-    panels = []
+    q_all, att_last = [], []
     with ctx.progress(f"day {ctx.day} evaluate", total=n) as bar:
         for start in range(0, n, bs):
-            steps = [reader.step(i) for i in range(start, min(start + bs, n))]
-            obs = {m: np.stack([getattr(s, m) for s in steps]) for m in cfg.agent.streams}
+            idx = range(start, min(start + bs, n))
+            obs = {m: np.stack([reader.frames(i, m) for i in idx]) for m in cfg.agent.streams}
             fused, per, att = agent.q_values(obs, depth_max_mm=cfg.depth_max_mm)
             fused = np.asarray(fused)
+            q_all.append(fused)
             chosen["fused"].extend(int(a) for a in fused.argmax(1))
             for m, q in per.items():
                 chosen.setdefault(m, []).extend(int(a) for a in np.asarray(q).argmax(1))
-            for i, s in enumerate(steps):
-                acceptable.append(list(s.record["oracle"]["acceptable"]))
-                idx = start + i
-                if idx < cfg.evaluate.overlays:
-                    a_map = None
-                    if att:
-                        a_map = np.asarray((att.get(cfg.steering.stream) or next(iter(att.values())))[i][-1])
-                    name = f"attention/test_{idx:04d}.png"
-                    gray = s.gray if s.gray is not None else (s.depth // 16).clip(0, 255).astype(np.uint8)
-                    overlay_png(ctx.work / name, gray, a_map, fused[i], int(fused[i].argmax()),
-                                s.record["oracle"]["best"], acceptable[-1])
-                    panels.append({"file": name, "step": idx, "chosen": int(fused[i].argmax()),
-                                   "oracle": s.record["oracle"]["best"], "q_fused": [float(v) for v in fused[i]]})
-            bar.advance(len(steps))
-    return {k: table1_metrics(v, acceptable) for k, v in chosen.items()}, panels
+            if att:
+                a = att.get(cfg.steering.stream)
+                a = a if a is not None else next(iter(att.values()))
+                att_last.extend(np.asarray(a)[:, -1])
+            bar.advance(len(idx))
+    records = reader.records()
+    acceptable = [list(r["oracle"]["acceptable"]) for r in records]
+    metrics = {k: table1_metrics(v, acceptable) for k, v in chosen.items()}
+    q = np.concatenate(q_all) if q_all else np.zeros((0, 4))
+    panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
+    return metrics, panels
+
+
+def _overlays(ctx, reader, records, chosen, acceptable, q, att_last) -> list[dict[str, Any]]:
+    from mdarqn_cli.evaluation.overlays import overlay_png
+
+    k = ctx.cfg.evaluate.overlays
+    correct = [i for i, c in enumerate(chosen) if c in acceptable[i]]
+    wrong = [i for i, c in enumerate(chosen) if c not in acceptable[i]]
+    take_wrong = wrong[:max(k // 2, k - len(correct))]
+    pick = sorted(correct[:k - len(take_wrong)] + take_wrong)
+    if not pick:
+        return []
+    (ctx.work / "attention").mkdir(exist_ok=True)
+    panels = []
+    for i in pick:
+        gray = reader.frames(i, "gray")
+        if gray is None:
+            depth = reader.frames(i, "depth")
+            gray = (np.minimum(depth, ctx.cfg.depth_max_mm) * (255.0 / ctx.cfg.depth_max_mm)).astype(np.uint8)
+        name = f"attention/test_{i:04d}.png"
+        best = records[i]["oracle"]["best"]
+        overlay_png(ctx.work / name, gray, att_last[i] if att_last else None, q[i], chosen[i], best, acceptable[i])
+        panels.append({"file": name, "step": i, "chosen": chosen[i], "oracle": best, "acceptable": acceptable[i],
+                       "correct": chosen[i] in acceptable[i], "q_fused": [float(v) for v in q[i]]})
+    return panels
 
 
 def live_trials(ctx, agent) -> dict[str, Any]:
