@@ -1,0 +1,74 @@
+"""`mdarqn dataset`: look into interaction logs, recover killed ones, import the authors' layout."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from mdarqn_cli.constants import ACTIONS
+from mdarqn_cli.errors import UserError
+
+app = typer.Typer(help="Interaction logs (MCAP): info, recover, import-deephri.", no_args_is_help=True)
+
+
+def _existing(path: Path) -> Path:
+    if not path.exists():
+        raise UserError(f"{path}: no such file")
+    return path
+
+
+@app.command("info")
+def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
+         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")) -> None:
+    """Days, steps, action counts, rewards, handshake successes and failures, duration, completeness."""
+    from mdarqn_cli.data.logs import dataset_info
+
+    s = dataset_info(_existing(log))
+    if as_json:
+        typer.echo(json.dumps(s, indent=2, sort_keys=True))
+        return
+    state = "complete" if s["complete"] else f"incomplete (lost chunks: {s['lost_chunks']}; use `dataset recover`)"
+    typer.echo(f"{log}: {s['steps']} steps over {len(s['days'])} day(s) {s['days']}, {state}")
+    typer.echo("actions: " + ", ".join(f"{n} {a}" for a, n in zip(ACTIONS, s["actions"], strict=True)))
+    typer.echo(f"handshakes: {s['handshake_successes']} successful, {s['handshake_failures']} failed; "
+               f"reward {s['reward']:.3f}; duration {s['duration_s']:.1f} s"
+               + ("; logged-only" if s["logged_only"] else ""))
+    for d, v in s["per_day"].items():
+        typer.echo(f"  day {d}: {v['steps']} steps {v['actions']}, {v['handshake_successes']}/"
+                   f"{v['handshake_failures']} handshakes, {v['episodes']} episode(s)")
+
+
+@app.command("recover")
+def recover(log: Path = typer.Argument(..., help="A log cut short by a crash."),
+            out: Path = typer.Argument(..., help="Where to write the complete, indexed copy.")) -> None:
+    """Rewrite every complete step of LOG into a complete, indexed OUT."""
+    from mdarqn_cli.data.logs import recover as recover_log
+
+    if out.exists():
+        raise UserError(f"{out}: exists; choose a new output path")
+    n = recover_log(_existing(log), out)
+    typer.echo(f"{out}: {n} steps recovered")
+
+
+@app.command("import-deephri")
+def import_deephri(src: Path = typer.Argument(..., help="The authors' layout: Depth/ep<N>/, [RGB/ep<N>/], "
+                                               "action_history.dat, reward_history.dat."),
+                   out: Path = typer.Argument(..., help="The interaction log to write (.mcap)."),
+                   days: str = typer.Option("", "--days", help="Days to import: 1,2 or 1-3 (default all 14)."),
+                   limit_steps: int = typer.Option(None, "--limit-steps", min=1,
+                                                   help="Import only the first N steps of each day."),
+                   failure_penalty: float = typer.Option(0.1, "--failure-penalty",
+                                                         help="Reward of a failed handshake is minus this.")
+                   ) -> None:
+    """Import the authors' released dataset layout into a logged-only interaction log."""
+    from mdarqn_cli.data.deephri import import_deephri as run_import
+    from mdarqn_cli.data.deephri import parse_days
+
+    if out.exists():
+        raise UserError(f"{out}: exists; choose a new output path")
+    report = run_import(src, out, parse_days(days), limit_steps, failure_penalty=failure_penalty)
+    for w in report["warnings"]:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"{out}: {report['steps']} steps of day(s) {report['days']}")
