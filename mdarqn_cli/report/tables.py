@@ -1,0 +1,335 @@
+"""The report's tables, as plain rows of text cells (paper sections V-D and VI, Table I).
+
+A table is built from run records only; the page writer turns it into HTML and Markdown. Cells read
+`pending` / `in progress` for stages not done and `n/a` for an undefined figure (a ratio of zero cases).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from mdarqn_cli.report.paper import PAPER_TABLE1, REAL_ROBOT_DAYS, TABLE1_METRICS, TABLE1_ROWS, real_robot_day
+from mdarqn_cli.report.rundata import DayRecord, RunData
+
+NA = "n/a"
+ACTION_LETTERS = "W/L/Wv/H"
+
+
+@dataclass
+class Table:
+    """A titled table of text cells; `row(key)` finds a row by its first cell."""
+
+    title: str
+    columns: list[str]
+    rows: list[list[str]]
+    note: str = ""
+
+    def row(self, key: str) -> dict[str, str]:
+        for r in self.rows:
+            if r[0] == key:
+                return dict(zip(self.columns, r, strict=True))
+        raise KeyError(key)
+
+    def column(self, name: str) -> list[str]:
+        i = self.columns.index(name)
+        return [r[i] for r in self.rows]
+
+
+def fmt(x: float | int | None, digits: int = 3) -> str:
+    """A number for a cell: ints as they are, floats to `digits` places, None as n/a."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return NA
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, int):
+        return str(x)
+    return f"{x:.{digits}f}"
+
+
+def ratio(a: int, b: int) -> float | None:
+    return a / b if b else None
+
+
+def day_state(rec: DayRecord) -> str:
+    """One word for a day: done, pending, or the stage in progress / the next stage to run."""
+    states = rec.states
+    if all(s == "done" for s in states.values()):
+        return "done"
+    if all(s == "pending" for s in states.values()):
+        return "pending"
+    busy = [k for k, s in states.items() if s == "in progress"]
+    if busy:
+        return f"in progress ({busy[0]})"
+    nxt = next(k for k, s in states.items() if s != "done")
+    return f"next: {nxt}"
+
+
+# ------------------------------------------------------------------------------------ one campaign
+
+def collection_table(run: RunData) -> Table:
+    """Per day of collection: steps, action counts, handshake outcomes, exploration; the real robot beside."""
+    cols = ["Day", "Steps", f"Actions {ACTION_LETTERS}", "Handshake success", "Handshake failure",
+            "Success ratio", "Exploration rate",
+            "Robot steps", f"Robot actions {ACTION_LETTERS}", "Robot success", "Robot failure",
+            "Robot success ratio"]
+    rows = []
+    tot = {"steps": 0, "actions": [0, 0, 0, 0], "s": 0, "f": 0, "greedy": 0.0, "days": 0}
+    for rec in run.days:
+        c = rec.collect
+        if c is None:
+            state = rec.states["collect"]
+            sim = [state] * 6
+        else:
+            acts = [int(a) for a in c.get("actions", [0, 0, 0, 0])]
+            s, f = int(c.get("handshake_success", 0)), int(c.get("handshake_failure", 0))
+            sim = [fmt(int(c.get("steps", 0))), "/".join(map(str, acts)), str(s), str(f),
+                   fmt(rec.collect_ratio), fmt(rec.exploration_rate)]
+            tot["steps"] += int(c.get("steps", 0))
+            tot["actions"] = [x + y for x, y in zip(tot["actions"], acts, strict=True)]
+            tot["s"], tot["f"] = tot["s"] + s, tot["f"] + f
+            tot["greedy"] += float(c.get("greedy_share", 0.0)) * int(c.get("steps", 0))
+            tot["days"] += 1
+        rows.append([str(rec.day), *sim, *_robot_cells(rec.day)])
+    real_s = sum(d.handshake_success for d in REAL_ROBOT_DAYS[:len(run.days)])
+    real_f = sum(d.handshake_failure for d in REAL_ROBOT_DAYS[:len(run.days)])
+    real_acts = [sum(d.actions[a] for d in REAL_ROBOT_DAYS[:len(run.days)]) for a in range(4)]
+    sim_tot = [str(tot["steps"]), "/".join(map(str, tot["actions"])), str(tot["s"]), str(tot["f"]),
+               fmt(ratio(tot["s"], tot["s"] + tot["f"])),
+               fmt(1 - tot["greedy"] / tot["steps"] if tot["steps"] else None)]
+    real_steps = sum(d.steps for d in REAL_ROBOT_DAYS[:len(run.days)])
+    rows.append(["all", *sim_tot, str(real_steps), "/".join(map(str, real_acts)), str(real_s), str(real_f),
+                 fmt(ratio(real_s, real_s + real_f))])
+    note = ("Success ratio = successful / (successful + failed) handshakes; exploration rate = share of "
+            "non-greedy (epsilon) steps. Robot = the real robot's day in the paper's 14-day campaign "
+            "(the authors' released histories); the row `all` sums the days of this campaign on both sides.")
+    return Table("Collection per day: simulation vs the real robot", cols, rows, note)
+
+
+def _robot_cells(day: int) -> list[str]:
+    r = real_robot_day(day)
+    if r is None:
+        return [NA] * 5
+    return [str(r.steps), "/".join(map(str, r.actions)), str(r.handshake_success), str(r.handshake_failure),
+            fmt(r.success_ratio)]
+
+
+def learning_table(run: RunData) -> Table:
+    """Per day: TD loss and mean max-Q (day means over the learn stage's updates), per stream."""
+    cols = ["Day", "Updates", "Experiences"]
+    for m in run.streams:
+        cols += [f"{m} TD loss", f"{m} mean max-Q"]
+    rows = []
+    for rec in run.days:
+        if rec.learn is None and rec.states["learn"] != "done":
+            rows.append([str(rec.day), rec.states["learn"], *[""] * (len(cols) - 2)])
+            continue
+        counts = rec.learn_counts or {}
+        row = [str(rec.day), fmt(counts.get("updates")), fmt(counts.get("experiences"))]
+        for m in run.streams:
+            v = (rec.learn or {}).get(m, {})
+            row += [fmt(v.get("td_loss"), 4), fmt(v.get("mean_max_q"), 4)]
+        rows.append(row)
+    note = ("TD loss: the Huber loss of eq. (1) with delta 1, mean per update over the day; mean max-Q: "
+            "max_a Q(s, a) of the online network, mean over the day's minibatches.")
+    return Table("Learning per day", cols, rows, note)
+
+
+def evaluation_table(run: RunData) -> Table:
+    """Per day: Table I metrics of the fused greedy action (and each stream), and the live handshake ratio."""
+    cols = ["Day", "Accuracy", "TPR", "FPR"] + [f"{m} accuracy" for m in run.streams] + [
+        "Handshake ratio", "Handshakes (success/attempts)"]
+    rows = []
+    for rec in run.days:
+        ev = rec.evaluate
+        if ev is None:
+            rows.append([str(rec.day), rec.states["evaluate"], *[""] * (len(cols) - 2)])
+            continue
+        fused = ev.get("test", {}).get("fused", {})
+        live = ev.get("live", {})
+        row = [str(rec.day), fmt(fused.get("accuracy")), fmt(fused.get("tpr")), fmt(fused.get("fpr"))]
+        row += [fmt(ev.get("test", {}).get(m, {}).get("accuracy")) for m in run.streams]
+        row += [fmt(live.get("handshake_ratio")),
+                f"{live.get('handshake_success', 0)}/{live.get('handshake_attempts', 0)}"]
+        rows.append(row)
+    note = ("On the held-out test set with the oracle's labels (paper VI): accuracy = share of steps whose "
+            "greedy fused action is socially acceptable; TPR = handshake chosen / steps where handshake is "
+            "acceptable; FPR = handshake chosen / steps where it is not. Handshake ratio = successful / "
+            "attempted handshakes of the greedy policy acting live in held-out scenes.")
+    return Table("Evaluation per day", cols, rows, note)
+
+
+# ------------------------------------------------------------------------------------ a sweep
+
+@dataclass
+class Variant:
+    """A Table I row: members that differ only by seed."""
+
+    base: str  # MDARQN(Aug) / MDARQN / MDQN
+    qualifiers: list[str] = field(default_factory=list)
+    members: list[RunData] = field(default_factory=list)
+    penalty: float | None = None
+
+    @property
+    def label(self) -> str:
+        return self.base + (f" ({', '.join(self.qualifiers)})" if self.qualifiers else "")
+
+
+def base_label(run: RunData) -> str:
+    """Table I's row names: MDARQN(Aug) = mdarqn + augmentation, MDARQN = without, MDQN = the baseline."""
+    if run.model == "mdqn":
+        return "MDQN"
+    return "MDARQN(Aug)" if run.augment else "MDARQN"
+
+
+def _dims(run: RunData) -> dict[str, Any]:
+    return {"augment": run.augment, "attention": run.attention, "streams": tuple(run.streams),
+            "penalty": run.failure_penalty}
+
+
+def _qualifier(dim: str, value: Any) -> str:
+    if dim == "augment":
+        return "aug" if value else "no aug"
+    if dim == "attention":
+        return "attention" if value else "no attention"
+    if dim == "streams":
+        return "+".join(value) if len(value) > 1 else f"{value[0]} only"
+    return f"penalty {value:g}" if value is not None else "penalty ?"
+
+
+def _varying(runs: list[RunData], dims: tuple[str, ...]) -> list[str]:
+    """The dimensions that differ among same-named runs (augmentation is in an MDARQN row's name already)."""
+    base = base_label(runs[0])
+    return [k for k in dims
+            if len({_dims(r)[k] for r in runs}) > 1 and not (k == "augment" and base != "MDQN")]
+
+
+def variants(members: list[RunData]) -> list[Variant]:
+    """Group members into Table I rows; a row's name says only what tells it apart from same-named rows."""
+    by_base: dict[str, list[RunData]] = {}
+    for m in members:
+        by_base.setdefault(base_label(m), []).append(m)
+    out: list[Variant] = []
+    for base, runs in by_base.items():
+        varying = _varying(runs, ("augment", "attention", "streams", "penalty"))
+        groups: dict[tuple, Variant] = {}
+        for r in runs:
+            key = tuple(_dims(r)[k] for k in varying)
+            quals = [_qualifier(k, x) for k, x in zip(varying, key, strict=True)]
+            groups.setdefault(key, Variant(base, quals, penalty=r.failure_penalty)).members.append(r)
+        out += groups.values()
+    order = {name: i for i, name in enumerate(TABLE1_ROWS)}
+    return sorted(out, key=lambda v: (order.get(v.base, 99), v.penalty if v.penalty is not None else -1,
+                                      v.qualifiers))
+
+
+def last_metrics(run: RunData) -> dict[str, float | None] | None:
+    """Table I figures of a member's last evaluated day: fused accuracy, TPR, FPR; live handshake ratio."""
+    rec = run.last_evaluated()
+    if rec is None:
+        return None
+    fused = rec.evaluate.get("test", {}).get("fused", {})
+    live = rec.evaluate.get("live", {})
+    return {"day": rec.day, "accuracy": fused.get("accuracy"), "tpr": fused.get("tpr"),
+            "fpr": fused.get("fpr"), "handshake_ratio": live.get("handshake_ratio")}
+
+
+def mean_std(xs: list[float]) -> tuple[float | None, float | None, int]:
+    """Mean and sample standard deviation (n - 1 in the denominator; None for n < 2) of the defined values."""
+    vals = [float(x) for x in xs if x is not None]
+    n = len(vals)
+    if not n:
+        return None, None, 0
+    mu = sum(vals) / n
+    sd = math.sqrt(sum((x - mu) ** 2 for x in vals) / (n - 1)) if n > 1 else None
+    return mu, sd, n
+
+
+def fmt_mean_std(xs: list[float | None], n_row: int) -> str:
+    mu, sd, n = mean_std([x for x in xs if x is not None])
+    if mu is None:
+        return NA
+    cell = f"{mu:.3f} ± {sd:.3f}" if sd is not None else f"{mu:.3f}"
+    return cell + (f" (n={n})" if n != n_row else "")
+
+
+def _paper_values(v: Variant) -> dict[str, float | None]:
+    """The paper's row for a variant at the paper's setting (both streams, attention, penalty 0.1)."""
+    paper = PAPER_TABLE1.get(v.base)
+    extra = [q for q in v.qualifiers if q not in ("gray+depth", "attention", "penalty 0.1", "aug")]
+    if paper is None or extra:
+        return dict.fromkeys(TABLE1_METRICS)
+    return paper
+
+
+METRIC_NAMES = {"accuracy": "Accuracy", "tpr": "TPR", "fpr": "FPR", "handshake_ratio": "Handshake ratio"}
+
+
+def table1(members: list[RunData]) -> Table:
+    """Table I: per variant, mean ± sample std over seeds of the last evaluated day, beside the paper's."""
+    cols = ["Model", "Seeds (n)"]
+    for k in TABLE1_METRICS:
+        cols += [METRIC_NAMES[k], f"{METRIC_NAMES[k]} (paper)"]
+    rows = []
+    for v in variants(members):
+        got = [m for m in (last_metrics(r) for r in v.members) if m is not None]
+        if not got:
+            continue
+        paper = _paper_values(v)
+        row = [v.label, str(len(got))]
+        for k in TABLE1_METRICS:
+            row += [fmt_mean_std([g[k] for g in got], len(got)), fmt(paper.get(k), 2)]
+        rows.append(row)
+    note = ("Each member's last evaluated day; mean ± sample standard deviation (n - 1) over seeds, "
+            "n = members with an evaluated day. Paper: the values reported in Qureshi et al. (ICRA 2017) "
+            "section VI; n/a where not carried.")
+    return Table("Table I: our campaigns vs the paper", cols, rows, note)
+
+
+def members_table(members: list[RunData]) -> Table:
+    """The sweep's members: what they vary, how far they are, and their last evaluated figures."""
+    cols = ["Member", "Row", "Model", "Augment", "Attention", "Streams", "Failure penalty", "Seed",
+            "Days done", "Last evaluated day", "Accuracy", "TPR", "FPR", "Handshake ratio"]
+    rows = []
+    for r in members:
+        m = last_metrics(r) or {}
+        rows.append([r.name, base_label(r), r.model, "on" if r.augment else "off",
+                     "on" if r.attention else "off", ",".join(r.streams), fmt(r.failure_penalty, 2),
+                     fmt(r.seed), f"{r.days_done()}/{len(r.days)}", fmt(m.get("day")) if m else "pending",
+                     *[fmt(m.get(k)) if m else "" for k in TABLE1_METRICS]])
+    return Table("Sweep members", cols, rows,
+                 "Members are the sweep folder's subfolders holding a campaign.yaml.")
+
+
+def penalty_groups(members: list[RunData]) -> dict[str, dict[float, list[float]]]:
+    """Fig. 5's data: per variant (all but the penalty), failure penalty -> accuracies of its members."""
+    out: dict[str, dict[float, list[float]]] = {}
+    for r in members:
+        m = last_metrics(r)
+        if m is None or m["accuracy"] is None or r.failure_penalty is None:
+            continue
+        varying = _varying([v for v in members if base_label(v) == base_label(r)],
+                           ("augment", "attention", "streams"))
+        quals = ", ".join(_qualifier(k, _dims(r)[k]) for k in varying)
+        label = base_label(r) + (f" ({quals})" if quals else "")
+        out.setdefault(label, {}).setdefault(r.failure_penalty, []).append(float(m["accuracy"]))
+    return out
+
+
+def penalty_table(groups: dict[str, dict[float, list[float]]]) -> Table:
+    """Fig. 5 as numbers: accuracy (mean ± std, n) per failure penalty and variant."""
+    pens = sorted({p for g in groups.values() for p in g})
+    cols = ["Model"] + [f"penalty {p:g}" for p in pens]
+    rows = []
+    for label, g in groups.items():
+        row = [label]
+        for p in pens:
+            xs = g.get(p, [])
+            mu, sd, n = mean_std(xs)
+            row.append(NA if mu is None else (f"{mu:.3f} ± {sd:.3f} (n={n})" if sd is not None
+                                              else f"{mu:.3f} (n={n})"))
+        rows.append(row)
+    return Table("Fig. 5: test accuracy against the failure penalty", cols, rows,
+                 "Reward of a failed handshake = -penalty (paper V-C, Fig. 5); accuracy of the last "
+                 "evaluated day.")
