@@ -1,0 +1,105 @@
+"""`mdarqn sweep ...`: run a grid of campaigns (Table I, Fig. 5) and watch its progress (DESIGN.md section 7)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+import typer
+from typer.core import TyperGroup
+
+from mdarqn_cli.sweep import SweepResult, load_spec, member_rows, run_sweep
+from mdarqn_cli.sweep.local import default_workers
+
+
+class _SweepGroup(TyperGroup):
+    """`mdarqn sweep SPEC.yaml ...` is short for `mdarqn sweep run SPEC.yaml ...`."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+app = typer.Typer(
+    cls=_SweepGroup, no_args_is_help=True,
+    help="Run a sweep: one campaign per member of a grid and/or list of overrides over a base config "
+         "(e.g. experiments/sweeps/table1.yaml). `mdarqn sweep SPEC.yaml` is short for `mdarqn sweep run "
+         "SPEC.yaml`. Members go to runs/<sweep name>/<member>/ (or --out DIR/<member>); running the same "
+         "command again resumes every unfinished member.")
+
+OutOption = typer.Option(None, "--out", "-o", help="Sweep directory (default: runs/<sweep name>).",
+                         show_default=False)
+
+
+@app.command("run")
+def run(
+    spec: Path = typer.Argument(..., help="Sweep spec YAML, e.g. experiments/sweeps/table1.yaml."),
+    backend: str = typer.Option("local", "--backend", "-b", help="local (worker processes) or ray "
+                                "(pip install 'mdarqn[ray]')."),
+    workers: int = typer.Option(None, "--workers", "-w", help="Local backend: members run at once "
+                                f"(default: half the cores, here {default_workers()}).", show_default=False),
+    address: str = typer.Option(None, "--address", help="Ray backend: address of an existing cluster "
+                                "(default: start a local Ray)."),
+    out: Path = OutOption,
+    retries: int = typer.Option(None, "--retries", help="Attempts after the first for a failing member "
+                                "(default: the spec's `retries`, else 2).", show_default=False),
+    member: list[str] = typer.Option([], "--member", "-m", help="Only this member (repeatable)."),
+    json_: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Create or resume every member; a failing member is retried, then reported, and the others go on.
+    Exit code 1 when any member finally failed."""
+    s = load_spec(spec, out)
+    if not json_:
+        typer.echo(f"sweep {s.name}: {len(s.members)} members in {s.out} ({backend} backend)")
+    result = run_sweep(s, backend=backend, workers=workers, address=address, retries=retries,
+                       members=member or None, echo=None if json_ else typer.echo)
+    if json_:
+        print(json.dumps(result.rows, indent=1))
+    else:
+        _summary(result)
+    if not result.ok:
+        raise typer.Exit(code=1)
+
+
+def _summary(result: SweepResult) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"sweep {result.spec.name}: {result.spec.out}")
+    for col in ("member", "status", "attempts", "days", "seconds", "error"):
+        t.add_column(col, justify="right" if col in ("attempts", "days", "seconds") else "left")
+    for r in result.rows:
+        t.add_row(r["name"], r["status"] if r["status"] == "done" else "FAILED", str(r["attempts"]),
+                  f"{r['days_done']}/{r['days']}", "" if r["seconds"] is None else f"{r['seconds']:.0f}",
+                  "" if r["status"] == "done" else f"{r['error']} (log: {r['log']})")
+    Console().print(t)
+    n_bad = len(result.failed)
+    typer.echo(f"{len(result.rows) - n_bad} done, {n_bad} failed"
+               + (f"; rerun the same command to resume: {', '.join(result.failed)}" if n_bad else ""))
+
+
+@app.command("status")
+def status(spec: Path = typer.Argument(..., help="Sweep spec YAML."), out: Path = OutOption,
+           json_: bool = typer.Option(False, "--json", help="Machine-readable.")) -> None:
+    """Members x days: done, the stage a day is in, FAILED:<stage>, or - (not started)."""
+    s = load_spec(spec, out)
+    rows = member_rows(s)
+    if json_:
+        print(json.dumps(rows, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"sweep {s.name}: {s.out}")
+    t.add_column("member")
+    t.add_column("state")
+    t.add_column("days", justify="right")
+    for d in range(1, max(r["days_total"] for r in rows) + 1):
+        t.add_column(str(d))
+    for r in rows:
+        cells = r["cells"] + [""] * (max(x["days_total"] for x in rows) - len(r["cells"]))
+        state = r["state"] + (f": {r['error']}" if r["error"] else "")
+        t.add_row(r["name"], state, f"{r['days_done']}/{r['days_total']}", *cells)
+    Console(width=max(100, 40 + 8 * len(rows[0]["cells"]))).print(t)

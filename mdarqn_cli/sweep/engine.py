@@ -1,0 +1,226 @@
+"""Running a sweep and reading its progress (DESIGN.md section 7).
+
+A sweep directory holds `sweep.yaml` (the resolved spec), `sweep_events.jsonl` (attempts and outcomes),
+`logs/<member>.log` and one ordinary campaign per member. A sweep resumes by resuming its members; a
+member that fails is retried (it resumes itself) and, after its retries, reported, while the others go on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from mdarqn_cli import __version__
+from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.atomic import write_text
+from mdarqn_cli.protocol.lock import CampaignLock, CampaignLocked
+from mdarqn_cli.protocol.rundir import STAGES
+from mdarqn_cli.sweep.local import default_workers, run_local
+from mdarqn_cli.sweep.member import EVENTS, KILL_ENV, append_sweep_event
+from mdarqn_cli.sweep.spec import SweepSpec
+
+SWEEP_FILE = "sweep.yaml"
+BACKENDS = ("local", "ray")
+
+
+@dataclass
+class SweepResult:
+    """The outcome of one `run_sweep`: a row per member, and whether every member finished."""
+
+    spec: SweepSpec
+    rows: list[dict[str, Any]]
+
+    @property
+    def failed(self) -> list[str]:
+        return [r["name"] for r in self.rows if r["status"] != "done"]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+def write_resolved(spec: SweepSpec) -> Path:
+    """`<out>/sweep.yaml`: the spec as expanded (members, their overrides and groups), plus provenance."""
+    path = spec.out / SWEEP_FILE
+    created = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    if path.is_file():
+        try:
+            created = (yaml.safe_load(path.read_text()) or {}).get("created", created)
+        except yaml.YAMLError:
+            pass
+    doc = {**spec.to_dict(), "mdarqn_version": __version__, "created": created}
+    write_text(path, yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _kill_hook() -> tuple[str, int] | None:
+    raw = os.environ.get(KILL_ENV)
+    if not raw:
+        return None
+    name, _, n = raw.rpartition(":")
+    return (name, int(n)) if name and n.isdigit() else None
+
+
+def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = None, address: str | None = None,
+              retries: int | None = None, members: list[str] | None = None,
+              echo: Callable[[str], None] | None = None) -> SweepResult:
+    """Create or resume every member (or the named `members`) with `backend`; never stops at a failure."""
+    if backend not in BACKENDS:
+        raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers {workers}: expected >= 1")
+    chosen = [spec.member(n) for n in members] if members else spec.members
+    retries = spec.retries if retries is None else retries
+    if retries < 0:
+        raise UserError(f"--retries {retries}: expected >= 0")
+    spec.out.mkdir(parents=True, exist_ok=True)
+    (spec.out / "logs").mkdir(exist_ok=True)
+    lock = CampaignLock(spec.out)
+    try:
+        lock.acquire()
+    except CampaignLocked as e:
+        raise UserError(f"another `mdarqn sweep` is running this sweep: {e}") from None
+    try:
+        write_resolved(spec)
+        sweep_run = uuid.uuid4().hex[:12]
+        n_workers = min(workers or default_workers(), len(chosen))
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:
+            cores = os.cpu_count() or 1
+        threads = max(1, cores // n_workers) if backend == "local" else max(1, int(spec.cpus))
+        hook = _kill_hook()
+        jobs = [{"name": m.name, "run": str(spec.out / m.name), "config": m.config.to_dict(), "out": str(spec.out),
+                 "sweep_run": sweep_run, "threads": threads,
+                 "kill_after": hook[1] if hook and hook[0] == m.name else None} for m in chosen]
+        append_sweep_event(spec.out, "sweep_started", sweep_run=sweep_run, backend=backend, workers=n_workers,
+                           members=[m.name for m in chosen], retries=retries, host=socket.gethostname())
+
+        def on_result(result: dict[str, Any], attempt: int) -> None:
+            kind = "member_finished" if result["status"] == "done" else "member_failed"
+            append_sweep_event(spec.out, kind, member=result["name"], sweep_run=sweep_run, attempt=attempt or None,
+                               error=result.get("error"), final=result.get("final"), seconds=result.get("seconds"))
+            if echo:
+                tail = "" if result["status"] == "done" else f": {result.get('error')}"
+                echo(f"{result['name']}: {result['status']}" + (f" (attempt {attempt})" if attempt else "") + tail)
+
+        t0 = time.monotonic()
+        if backend == "local":
+            results = run_local(jobs, workers=n_workers, retries=retries, on_result=on_result)
+        else:
+            from mdarqn_cli.sweep.ray_backend import run_ray
+
+            by_name = {m.name: m for m in chosen}
+            results = run_ray(jobs, retries=retries, address=address, on_result=on_result,
+                              resources=lambda j: (spec.cpus, spec.gpus_for(by_name[j["name"]])))
+        attempts = _attempts(spec.out, sweep_run)
+        rows = []
+        progress = {r["name"]: r for r in member_rows(spec)}
+        for m in chosen:
+            res = results.get(m.name, {"status": "failed", "error": "no result"})
+            p = progress[m.name]
+            rows.append({"name": m.name, "group": m.group, "status": res["status"],
+                         "attempts": res.get("attempts") or attempts.get(m.name, 0),
+                         "days_done": p["days_done"], "days": p["days_total"], "seconds": res.get("seconds"),
+                         "error": res.get("error"), "log": str(spec.out / "logs" / f"{m.name}.log")})
+        append_sweep_event(spec.out, "sweep_finished", sweep_run=sweep_run, seconds=round(time.monotonic() - t0, 3),
+                           failed=[r["name"] for r in rows if r["status"] != "done"])
+        return SweepResult(spec=spec, rows=rows)
+    finally:
+        lock.release()
+
+
+def read_sweep_events(out: Path) -> list[dict[str, Any]]:
+    p = Path(out) / EVENTS
+    if not p.is_file():
+        return []
+    events = []
+    for line in p.read_text().splitlines():
+        try:
+            events.append(json.loads(line))
+        except ValueError:
+            continue
+    return events
+
+
+def _attempts(out: Path, sweep_run: str) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for ev in read_sweep_events(out):
+        if ev.get("event") == "member_attempt" and ev.get("sweep_run") == sweep_run:
+            counts[ev["member"]] = counts.get(ev["member"], 0) + 1
+    return counts
+
+
+def _holder_alive(run: Path) -> int | None:
+    """The pid holding a member's lock, if it is alive on this host (read only: never takes the lock)."""
+    try:
+        info = json.loads((run / "lock").read_text() or "{}")
+    except (OSError, ValueError):
+        return None
+    pid = info.get("pid")
+    if not isinstance(pid, int) or info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):
+        return None
+    return pid
+
+
+def _day_cell(row: dict[str, Any]) -> str:
+    states = [row["stages"][s]["state"] for s in STAGES]
+    if all(s == "done" for s in states):
+        return "done"
+    for s, st in zip(STAGES, states, strict=True):
+        if st == "failed":
+            return f"FAILED:{s}"
+    if all(s == "pending" for s in states):
+        return "-"
+    return next(s for s, st in zip(STAGES, states, strict=True) if st != "done")
+
+
+def member_rows(spec: SweepSpec) -> list[dict[str, Any]]:
+    """Members x days: for each member its state and one cell per day (done, the stage it is in,
+    FAILED:<stage>, or -), from the members' own run directories and the sweep's events."""
+    from mdarqn_cli.protocol.campaign import Campaign
+
+    last: dict[str, dict[str, Any]] = {}
+    for ev in read_sweep_events(spec.out):
+        if ev.get("event") in ("member_finished", "member_failed"):
+            last[ev["member"]] = ev
+    rows = []
+    for m in spec.members:
+        run = spec.out / m.name
+        row: dict[str, Any] = {"name": m.name, "group": m.group, "days_total": m.config.days, "days_done": 0,
+                               "cells": ["-"] * m.config.days, "state": "absent", "error": None}
+        if (run / "campaign.yaml").is_file():
+            try:
+                status = Campaign.open(run, check_code=False).status()
+            except UserError as e:
+                row.update(state="unreadable", error=str(e).splitlines()[0])
+                rows.append(row)
+                continue
+            row["cells"] = [_day_cell(r) for r in status]
+            row["days_total"] = len(status)
+            row["days_done"] = sum(c == "done" for c in row["cells"])
+            ev = last.get(m.name)
+            pid = _holder_alive(run)
+            if row["days_done"] == row["days_total"]:
+                row["state"] = "done"
+            elif pid is not None:
+                row["state"] = f"running (pid {pid})"
+            elif ev is not None and ev["event"] == "member_failed":
+                row.update(state="failed", error=ev.get("error"))
+            else:
+                row["state"] = "partial" if any(c != "-" for c in row["cells"]) else "pending"
+        rows.append(row)
+    return rows
