@@ -55,10 +55,8 @@ def collection_figure(run: RunData, path: Path) -> Path | None:
     a.plot(x, y, "o-", color="#d62728", label="simulation (this campaign)")
     x, y = _points(days, real)
     a.plot(x, y, "s--", color="#555555", label="real robot (paper)")
-    x, y = _points(days, explore)
-    a.plot(x, y, ":", color="#9467bd", label="exploration rate (simulation)")
     a.set_ylim(-0.03, 1.03)
-    a.set_ylabel("share (0 to 1)")
+    a.set_ylabel("successful / (successful + failed)")
     a.set_title("Handshake success ratio per day")
     _day_axis(a, n)
     a.legend(fontsize=8, loc="upper left")
@@ -70,11 +68,13 @@ def collection_figure(run: RunData, path: Path) -> Path | None:
             shares.append(acts[k] / sum(acts) if acts and sum(acts) else 0.0)
         b.bar(days, shares, bottom=bottoms, color=ACTION_COLOURS[k], label=name, width=0.7)
         bottoms = [u + v for u, v in zip(bottoms, shares, strict=True)]
+    x, y = _points(days, explore)
+    b.plot(x, y, "D-", color="black", label="exploration rate")
     b.set_ylim(0, 1.0)
     b.set_ylabel("share of the day's steps")
-    b.set_title("Actions chosen per day (simulation)")
+    b.set_title("Actions chosen and exploration per day (simulation)")
     _day_axis(b, n)
-    b.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.18))
+    b.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.18))
     if not any(d.collect for d in run.days):
         b.text(0.5, 0.5, "no day collected yet", ha="center", va="center", transform=b.transAxes)
     return _save(fig, path)
@@ -123,7 +123,7 @@ def evaluation_figure(run: RunData, path: Path) -> Path | None:
     }
     for label, (ys, style, colour) in series.items():
         x, y = _points(days, ys)
-        ax.plot(x, y, style, color=colour, label=label)
+        ax.plot(x, y, style, color=colour, label=label if x else f"{label}: n/a (no case)")
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("share (0 to 1)")
     ax.set_title("Evaluation per day (greedy fused policy)")

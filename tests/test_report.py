@@ -1,0 +1,366 @@
+"""Reports: tables and figures read back from hand-written run directories (contract of DESIGN.md section 3).
+
+Every expected figure below is computed by hand from the numbers written into the fixture files, or
+taken from the paper / the authors' released histories, never from the report code's own output.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from mdarqn_cli.errors import UserError
+from mdarqn_cli.report import report, report_campaign, report_sweep
+from mdarqn_cli.report.paper import PAPER_TABLE1, REAL_ROBOT_DAYS
+from mdarqn_cli.report.rundata import read_run
+from mdarqn_cli.report.tables import (
+    collection_table,
+    evaluation_table,
+    learning_table,
+    mean_std,
+    penalty_groups,
+    penalty_table,
+    table1,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = ("collect", "augment", "learn", "update_target", "evaluate")
+
+
+# ------------------------------------------------------------------------------------ fixture writers
+
+def make_campaign(root: Path, *, days: int = 3, model: str = "mdarqn", augment: bool = True,
+                  attention: bool = True, streams: tuple[str, ...] = ("gray", "depth"), penalty: float = 0.1,
+                  seed: int = 0) -> Path:
+    root.mkdir(parents=True)
+    config = {"days": days, "seed": seed, "agent": {"model": model, "attention": attention,
+                                                    "streams": list(streams)},
+              "augment": {"enabled": augment}, "reward": {"failure_penalty": penalty}, "env": {"kind": "sim"}}
+    (root / "campaign.yaml").write_text(yaml.safe_dump({"config": config, "mdarqn_version": "0.1.0",
+                                                        "git_commit": None, "code_fingerprint": "x",
+                                                        "created": "2026-12-12T00:00:00Z"}))
+    (root / "events.jsonl").write_text("")
+    return root
+
+
+def done(stage_dir: Path, day: int, metrics: dict) -> None:
+    stage_dir.mkdir(parents=True, exist_ok=True)
+    (stage_dir / "DONE.json").write_text(json.dumps({"stage": stage_dir.name, "day": day, "format": 1,
+                                                     "fingerprint": "f", "config": {}, "inputs": {},
+                                                     "outputs": {}, "metrics": metrics}))
+
+
+def write_collect(root: Path, day: int, steps: int, actions: list[int], success: int, failure: int,
+                  greedy_share: float) -> None:
+    d = root / f"day_{day:02d}" / "collect"
+    summary = {"steps": steps, "actions": actions, "handshake_success": success, "handshake_failure": failure,
+               "greedy_share": greedy_share, "reward_sum": success - 0.1 * failure, "epsilon_first": 1.0,
+               "epsilon_last": 0.9, "logged_only": False}
+    d.mkdir(parents=True)
+    (d / "summary.json").write_text(json.dumps(summary))
+    done(d, day, {k: summary[k] for k in ("steps", "actions", "handshake_success", "handshake_failure",
+                                          "greedy_share", "reward_sum")})
+
+
+def write_learn(root: Path, day: int, curve: list[dict], done_metrics: dict | None = None) -> None:
+    d = root / f"day_{day:02d}" / "learn"
+    d.mkdir(parents=True)
+    (d / "metrics.jsonl").write_text("".join(json.dumps({"update": i + 1, **r}) + "\n" for i, r in enumerate(curve)))
+    done(d, day, done_metrics if done_metrics is not None else {"updates": len(curve), "experiences": 20})
+
+
+def write_simple_stages(root: Path, day: int) -> None:
+    for s in ("augment", "update_target"):
+        done(root / f"day_{day:02d}" / s, day, {})
+
+
+def write_evaluate(root: Path, day: int, accuracy: float | None, tpr: float | None, fpr: float | None,
+                   hs_success: int, hs_attempts: int, overlays: list[dict] | None = None,
+                   streams: tuple[str, ...] = ("gray", "depth")) -> None:
+    d = root / f"day_{day:02d}" / "evaluate"
+    (d / "attention").mkdir(parents=True)
+    test = {"fused": {"steps": 8, "accuracy": accuracy, "tpr": tpr, "fpr": fpr, "positives": 2, "negatives": 6}}
+    for m in streams:
+        test[m] = {"steps": 8, "accuracy": 0.5, "tpr": None, "fpr": 0.0, "positives": 2, "negatives": 6}
+    overlays = overlays or []
+    for o in overlays:
+        Image.fromarray(np.full((40, 120, 3), 200, np.uint8)).save(d / o["file"])
+    metrics = {"day": day, "test": test,
+               "live": {"steps": 10, "actions": [1, 2, 3, 4], "handshake_attempts": hs_attempts,
+                        "handshake_success": hs_success,
+                        "handshake_ratio": hs_success / hs_attempts if hs_attempts else None},
+               "overlays": overlays}
+    (d / "metrics.json").write_text(json.dumps(metrics))
+    done(d, day, {"accuracy": accuracy, "tpr": tpr, "fpr": fpr, "handshake_ratio": metrics["live"]["handshake_ratio"]})
+
+
+def full_day(root: Path, day: int, accuracy: float, *, tpr: float = 0.5, fpr: float = 0.25, hs: tuple = (3, 4),
+             streams: tuple[str, ...] = ("gray", "depth"), overlays: list[dict] | None = None) -> None:
+    write_collect(root, day, 10, [1, 2, 3, 4], 1, 3, 0.2)
+    write_simple_stages(root, day)
+    write_learn(root, day, [{m: {"td_loss": 0.1, "mean_max_q": 0.5} for m in streams}])
+    write_evaluate(root, day, accuracy, tpr, fpr, hs[0], hs[1], overlays, streams)
+
+
+def panel(step: int, chosen: int, oracle: int, acceptable: list[int], correct: bool) -> dict:
+    return {"file": f"attention/test_{step:04d}.png", "step": step, "chosen": chosen, "oracle": oracle,
+            "acceptable": acceptable, "correct": correct, "q_fused": [0.1, 0.2, 0.3, 0.4]}
+
+
+def referenced_files(html: str) -> list[str]:
+    return re.findall(r'(?:src|href)="([^"]+)"', html)
+
+
+def md_images(md: str) -> list[str]:
+    return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+
+
+# ------------------------------------------------------------------------------------ the paper's numbers
+
+def test_real_robot_days_agree_with_the_released_histories_totals():
+    # FACTS.md: 13,931 steps in all; success while exploring 0.28 overall, 0.17-0.24 on days 1-2.
+    assert len(REAL_ROBOT_DAYS) == 14
+    assert sum(d.steps for d in REAL_ROBOT_DAYS) == 13931
+    for d in REAL_ROBOT_DAYS:
+        assert sum(d.actions) == d.steps, d.day
+        assert d.handshake_success + d.handshake_failure <= d.actions[3], d.day
+    s = sum(d.handshake_success for d in REAL_ROBOT_DAYS)
+    f = sum(d.handshake_failure for d in REAL_ROBOT_DAYS)
+    assert round(s / (s + f), 2) == 0.28
+    assert round(REAL_ROBOT_DAYS[0].success_ratio, 2) == 0.17
+    assert round(REAL_ROBOT_DAYS[1].success_ratio, 2) == 0.24
+
+
+def test_paper_table1_carries_the_reported_handshake_ratios():
+    assert PAPER_TABLE1["MDARQN(Aug)"]["handshake_ratio"] == 0.74
+    assert PAPER_TABLE1["MDQN"]["handshake_ratio"] == 0.48
+
+
+def test_mean_std_is_the_sample_standard_deviation():
+    mu, sd, n = mean_std([0.7, 0.8, 0.9])
+    assert (round(mu, 12), round(sd, 12), n) == (0.8, 0.1, 3)
+    assert mean_std([0.5]) == (0.5, None, 1)
+    assert mean_std([]) == (None, None, 0)
+
+
+# ------------------------------------------------------------------------------------ one campaign
+
+def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
+    root = make_campaign(tmp_path / "c", days=3)
+    write_collect(root, 1, 10, [1, 2, 3, 4], 1, 3, 0.2)
+    write_collect(root, 2, 30, [5, 5, 10, 10], 6, 2, 0.6)
+    t = collection_table(read_run(root))
+    d1 = t.row("1")
+    assert d1["Steps"] == "10" and d1["Actions W/L/Wv/H"] == "1/2/3/4"
+    assert d1["Handshake success"] == "1" and d1["Handshake failure"] == "3"
+    assert d1["Success ratio"] == "0.250"  # 1 / (1 + 3)
+    assert d1["Exploration rate"] == "0.800"  # 1 - 0.2
+    assert d1["Robot steps"] == "2009" and d1["Robot success"] == "83" and d1["Robot failure"] == "409"
+    assert d1["Robot success ratio"] == "0.169"  # 83 / 492
+    assert t.row("2")["Success ratio"] == "0.750"  # 6 / 8
+    assert t.row("3")["Steps"] == "pending" and t.row("3")["Robot steps"] == "620"
+    tot = t.row("all")
+    assert tot["Steps"] == "40" and tot["Actions W/L/Wv/H"] == "6/7/13/14"
+    assert tot["Success ratio"] == "0.583"  # 7 / 12
+    assert tot["Exploration rate"] == "0.500"  # 1 - (0.2 * 10 + 0.6 * 30) / 40
+    assert tot["Robot steps"] == str(2009 + 2009 + 620)
+
+
+def test_learning_table_takes_done_metrics_else_the_mean_of_metrics_jsonl(tmp_path):
+    root = make_campaign(tmp_path / "c", days=2)
+    curve = [{"gray": {"td_loss": 0.1, "mean_max_q": 1.0}, "depth": {"td_loss": 0.5, "mean_max_q": 2.0}},
+             {"gray": {"td_loss": 0.3, "mean_max_q": 3.0}, "depth": {"td_loss": 0.7, "mean_max_q": 4.0}}]
+    write_learn(root, 1, curve, {"updates": 2, "experiences": 18})  # no per-stream means: from the curve
+    write_learn(root, 2, curve, {"updates": 2, "experiences": 36, "gray_td_loss": 0.25, "gray_mean_max_q": 9.0,
+                                 "depth_td_loss": 0.125, "depth_mean_max_q": 8.0})
+    t = learning_table(read_run(root))
+    assert t.row("1")["gray TD loss"] == "0.2000" and t.row("1")["gray mean max-Q"] == "2.0000"
+    assert t.row("1")["depth TD loss"] == "0.6000" and t.row("1")["depth mean max-Q"] == "3.0000"
+    assert t.row("1")["Experiences"] == "18"
+    assert t.row("2")["gray TD loss"] == "0.2500" and t.row("2")["depth mean max-Q"] == "8.0000"
+
+
+def test_evaluation_table_and_undefined_ratios(tmp_path):
+    root = make_campaign(tmp_path / "c", days=2)
+    write_evaluate(root, 1, 0.625, None, 0.5, 0, 0)
+    t = evaluation_table(read_run(root))
+    r = t.row("1")
+    assert (r["Accuracy"], r["TPR"], r["FPR"]) == ("0.625", "n/a", "0.500")
+    assert r["Handshake ratio"] == "n/a" and r["Handshakes (success/attempts)"] == "0/0"
+    assert t.row("2")["Accuracy"] == "pending"
+
+
+def test_campaign_report_page_references_only_files_that_exist(tmp_path):
+    root = make_campaign(tmp_path / "c", days=2)
+    full_day(root, 1, 0.5)
+    full_day(root, 2, 0.75, overlays=[panel(3, 2, 2, [1, 2], True), panel(5, 3, 0, [0], False)])
+    page = report(root)
+    assert page == root / "report" / "index.html"
+    html = page.read_text()
+    refs = referenced_files(html)
+    assert "attention/day_02_test_0003.png" in refs and "attention/day_02_test_0005.png" in refs
+    for ref in refs:
+        assert (page.parent / ref).is_file(), ref
+    for ref in md_images((page.parent / "index.md").read_text()):
+        assert (page.parent / ref).is_file(), ref
+    assert "<script" not in html and "http://" not in html and "https://" not in html
+    assert "chosen wave, oracle wave" in html and "chosen handshake, oracle wait" in html
+    assert html.index("day_02_test_0003.png") < html.index("day_02_test_0005.png")  # successes first
+
+
+def test_in_progress_campaign_reports_pending_days(tmp_path):
+    root = make_campaign(tmp_path / "c", days=3)
+    full_day(root, 1, 0.5)
+    write_collect(root, 2, 10, [0, 0, 5, 5], 2, 3, 0.5)
+    write_simple_stages(root, 2)
+    (root / "day_02" / "learn.partial").mkdir()
+    (root / "day_02" / "learn.partial" / "metrics.jsonl").write_text('{"update": 1, "gray": {"td_lo')  # torn
+    page = report_campaign(root)
+    md = (page.parent / "index.md").read_text()
+    run = read_run(root)
+    assert [d.states["learn"] for d in run.days] == ["done", "in progress", "pending"]
+    lt = learning_table(run)
+    assert lt.row("2")["Updates"] == "in progress" and lt.row("3")["Updates"] == "pending"
+    assert evaluation_table(run).row("2")["Accuracy"] == "pending"
+    assert "| 2 | in progress (learn) |" in md and "| 3 | pending |" in md
+
+
+def test_fresh_campaign_with_nothing_done_reports(tmp_path):
+    root = make_campaign(tmp_path / "c", days=14)
+    page = report(root, out=tmp_path / "elsewhere")
+    assert page == tmp_path / "elsewhere" / "index.html"
+    for ref in referenced_files(page.read_text()):
+        assert (page.parent / ref).is_file(), ref
+    assert "No evaluate stage done yet." in page.read_text()
+
+
+def test_single_stream_mdqn_campaign(tmp_path):
+    root = make_campaign(tmp_path / "c", days=1, model="mdqn", streams=("depth",))
+    full_day(root, 1, 0.5, streams=("depth",), overlays=[panel(0, 1, 1, [1], True)])
+    page = report(root)
+    lt = learning_table(read_run(root))
+    assert lt.columns == ["Day", "Updates", "Experiences", "depth TD loss", "depth mean max-Q"]
+    assert "depth accuracy" in evaluation_table(read_run(root)).columns
+    assert "gray accuracy" not in evaluation_table(read_run(root)).columns
+    assert "no attention map" in page.read_text()
+
+
+def test_report_of_a_path_that_is_neither_is_a_user_error(tmp_path):
+    with pytest.raises(UserError):
+        report(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(UserError):
+        report(tmp_path / "empty")
+
+
+def test_cli_bad_path_is_one_line_and_exit_2(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "mdarqn_cli", "report", str(tmp_path / "nope")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+
+
+# ------------------------------------------------------------------------------------ a sweep
+
+def make_sweep(tmp_path: Path) -> Path:
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    (sweep / "sweep.yaml").write_text("not: needed\n")
+    # MDARQN(Aug), 3 seeds; day 2 is the last evaluated day (day 1's numbers must not count)
+    for seed, (acc, tpr, fpr, hs) in enumerate([(0.8, 0.6, 0.1, (3, 4)), (0.9, 0.7, 0.2, (1, 2)),
+                                                 (0.7, 0.8, 0.3, (0, 0))]):
+        r = make_campaign(sweep / f"aug_s{seed}", days=2, seed=seed)
+        full_day(r, 1, 0.1, tpr=0.0, fpr=0.9)
+        full_day(r, 2, acc, tpr=tpr, fpr=fpr, hs=hs)
+    for seed, acc in enumerate([0.5, 0.7]):
+        r = make_campaign(sweep / f"mdqn_s{seed}", days=2, model="mdqn", seed=seed)
+        full_day(r, 1, acc)
+    r = make_campaign(sweep / "noaug_s0", days=2, augment=False)
+    full_day(r, 1, 0.75)
+    make_campaign(sweep / "noaug_s1", days=2, augment=False, seed=1)  # not started: no row value
+    return sweep
+
+
+def test_table1_mean_and_sample_std_over_seeds_beside_the_paper(tmp_path):
+    sweep = make_sweep(tmp_path)
+    members = [read_run(d) for d in sorted(sweep.iterdir()) if d.is_dir()]
+    t = table1(members)
+    assert [r[0] for r in t.rows] == ["MDARQN(Aug)", "MDARQN", "MDQN"]
+    aug = t.row("MDARQN(Aug)")
+    assert aug["Seeds (n)"] == "3"
+    assert aug["Accuracy"] == "0.800 ± 0.100"  # mean(0.8, 0.9, 0.7), sqrt(0.02 / 2)
+    assert aug["TPR"] == "0.700 ± 0.100"
+    assert aug["FPR"] == "0.200 ± 0.100"
+    assert aug["Handshake ratio"] == "0.625 ± 0.177 (n=2)"  # 3/4 and 1/2; the third seed never tried
+    assert aug["Handshake ratio (paper)"] == "0.74"
+    mdqn = t.row("MDQN")
+    assert mdqn["Accuracy"] == f"0.600 ± {math.sqrt(0.02):.3f}" and mdqn["Seeds (n)"] == "2"
+    assert mdqn["Handshake ratio (paper)"] == "0.48"
+    noaug = t.row("MDARQN")
+    assert noaug["Seeds (n)"] == "1" and noaug["Accuracy"] == "0.750"
+
+
+def test_sweep_report_has_table1_and_no_fig5_without_penalties(tmp_path):
+    sweep = make_sweep(tmp_path)
+    page = report(sweep)
+    html = page.read_text()
+    assert page == sweep / "report" / "index.html"
+    assert "Table I" in html and "Fig. 5" not in html
+    for ref in referenced_files(html):
+        assert (page.parent / ref).is_file(), ref
+    assert "noaug_s1" in html  # a member not started is listed, not a crash
+
+
+def test_fig5_groups_members_by_failure_penalty(tmp_path):
+    sweep = tmp_path / "pen"
+    sweep.mkdir()
+    for pen, seed, acc in [(0.0, 0, 0.6), (0.0, 1, 0.8), (0.5, 0, 0.9), (1.0, 0, 0.4)]:
+        r = make_campaign(sweep / f"p{pen:g}_s{seed}", days=1, penalty=pen, seed=seed)
+        full_day(r, 1, acc)
+    members = [read_run(d) for d in sorted(sweep.iterdir())]
+    groups = penalty_groups(members)
+    assert groups == {"MDARQN(Aug)": {0.0: [0.6, 0.8], 0.5: [0.9], 1.0: [0.4]}}
+    pt = penalty_table(groups)
+    assert pt.columns == ["Model", "penalty 0", "penalty 0.5", "penalty 1"]
+    assert pt.row("MDARQN(Aug)")["penalty 0"] == f"0.700 ± {math.sqrt(0.02):.3f} (n=2)"
+    t1 = table1(members)
+    assert [r[0] for r in t1.rows] == ["MDARQN(Aug) (penalty 0)", "MDARQN(Aug) (penalty 0.5)",
+                                       "MDARQN(Aug) (penalty 1)"]
+    page = report_sweep(sweep)
+    assert (page.parent / "fig5_penalty.png").is_file() and "Fig. 5" in page.read_text()
+
+
+# ------------------------------------------------------------------------------------ a real campaign
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="runs a real one-day smoke campaign (about a minute on 2 cores): set MDARQN_SLOW=1")
+def test_report_of_a_real_smoke_campaign(tmp_path):
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.campaign import Campaign
+
+    cfg = resolve(ROOT / "experiments" / "smoke.yaml", ["days=1"])
+    c = Campaign.new(tmp_path / "smoke", cfg)
+    c.quiet = True
+    c.resume()
+    page = report(tmp_path / "smoke")
+    run = read_run(tmp_path / "smoke")
+    summary = json.loads((tmp_path / "smoke" / "day_01" / "collect" / "summary.json").read_text())
+    assert collection_table(run).row("1")["Steps"] == str(summary["steps"]) == str(cfg.steps_on(1))
+    metrics = json.loads((tmp_path / "smoke" / "day_01" / "evaluate" / "metrics.json").read_text())
+    acc = metrics["test"]["fused"]["accuracy"]
+    assert evaluation_table(run).row("1")["Accuracy"] == (f"{acc:.3f}" if acc is not None else "n/a")
+    html = page.read_text()
+    for ref in referenced_files(html):
+        assert (page.parent / ref).is_file(), ref
+    assert len(re.findall(r'src="attention/', html)) == len(metrics["overlays"])
