@@ -27,9 +27,9 @@ class SimConfig:
     #: Camera frames per second; 8 frames per decision (paper IV: 8 most recent frames).
     frame_rate: float = 10.0
     #: Expected arrivals per decision while fewer than max_people are present.
-    arrival_rate: float = 0.12
+    arrival_rate: float = 0.16
     #: Shares of the behaviours a new arrival starts with: passing, approaching, photo, group.
-    arrival_mix: tuple[float, float, float, float] = (0.55, 0.2, 0.1, 0.15)
+    arrival_mix: tuple[float, float, float, float] = (0.5, 0.3, 0.1, 0.1)
 
     # -- the depth sensor (Kinect-like) and camera --------------------------------------------------------
     depth_near_mm: int = 500
@@ -39,6 +39,8 @@ class SimConfig:
     yaw_limit_rad: float = 1.57
     pitch_min_rad: float = -0.70
     pitch_max_rad: float = 0.60
+    #: Head pitch after reset: slightly up, so that the face of someone standing at arm's length shows.
+    neutral_pitch_rad: float = 0.15
 
     # -- people --------------------------------------------------------------------------------------------
     walk_speed: tuple[float, float] = (0.8, 1.4)
@@ -48,7 +50,7 @@ class SimConfig:
     sf_strength: float = 2.0
     sf_range: float = 0.3
     #: Distance at which an approaching person stops in front of the robot.
-    stand_distance_m: tuple[float, float] = (0.75, 0.95)
+    stand_distance_m: tuple[float, float] = (1.0, 1.3)
     #: How far a person notices the robot, and the half-angle of their field of view.
     sight_range_m: float = 6.0
     sight_half_angle_rad: float = 1.4
@@ -56,7 +58,7 @@ class SimConfig:
     # -- engagement ---------------------------------------------------------------------------------------
     look_gain: float = 0.22
     wave_gain: float = 0.38
-    engagement_decay: float = 0.90
+    engagement_decay: float = 0.93
     #: Engagement above which a passer-by or group member turns to approach the robot.
     approach_threshold: float = 0.45
     #: Engagement below which an engaged person gives up and walks away.
@@ -68,16 +70,16 @@ class SimConfig:
     patience_steps: tuple[int, int] = (4, 12)
 
     # -- handshake success model: p = p_max * sigmoid((e - e_mid)/e_width) * closeness * facing -----------
-    hs_p_max: float = 0.95
+    hs_p_max: float = 0.97
     hs_e_mid: float = 0.55
     hs_e_width: float = 0.05
-    hs_reach_ok_m: float = 1.0
-    hs_reach_max_m: float = 1.45
+    hs_reach_ok_m: float = 1.35
+    hs_reach_max_m: float = 1.75
     hs_target_half_angle_rad: float = 0.6
     #: Factor on p for someone who already shook hands (they avoid doing it again).
     hs_already_shook: float = 0.05
     #: The oracle calls a handshake acceptable when p reaches this.
-    hs_acceptable_p: float = 0.5
+    hs_acceptable_p: float = 0.7
 
     # -- stimuli ------------------------------------------------------------------------------------------
     movement_threshold: int = 24

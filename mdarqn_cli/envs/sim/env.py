@@ -33,8 +33,12 @@ class SocialInteractionEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: SimConfig | None = None, failure_penalty: float = 0.1) -> None:
+    def __init__(self, config: SimConfig | None = None, failure_penalty: float = 0.1, *,
+                 render: bool = True) -> None:
+        """`render=False` returns black frames and skips GL entirely: the world's dynamics, outcomes and
+        oracle do not depend on pixels, so calibration runs that way (movement stimuli are then None)."""
         self.config = config or SimConfig()
+        self.render_frames = bool(render)
         self.failure_penalty = float(failure_penalty)
         self.observation_space = gym.spaces.Dict({
             "gray": gym.spaces.Box(0, 255, (FRAMES, HEIGHT, WIDTH), np.uint8),
@@ -109,19 +113,21 @@ class SocialInteractionEnv(gym.Env):
     # -- internals -----------------------------------------------------------------------------------
     def _play(self, action: int) -> dict:
         """Advance people and robot through 8 frames of `action`, rendering each."""
-        if self._renderer is None:
+        if self._renderer is None and self.render_frames:
             self._renderer = GreyDepthRenderer(self.model, "head", self.config.depth_near_mm,
                                                self.config.depth_far_mm)
-        gray = np.empty((FRAMES, HEIGHT, WIDTH), np.uint8)
-        depth = np.empty((FRAMES, HEIGHT, WIDTH), np.uint16)
+        alloc = np.empty if self.render_frames else np.zeros
+        gray = alloc((FRAMES, HEIGHT, WIDTH), np.uint8)
+        depth = alloc((FRAMES, HEIGHT, WIDTH), np.uint16)
         dt = self.config.frame_dt
         for f in range(FRAMES):
             self.crowd.advance(dt)
             self.robot.write(self.data, action, f, FRAMES)
-            write_people(self.crowd, self.model, self.data, self._index)
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_camlight(self.model, self.data)
-            self._renderer.render(self.data, gray[f], depth[f])
+            if self._renderer is not None:
+                write_people(self.crowd, self.model, self.data, self._index)
+                mujoco.mj_kinematics(self.model, self.data)
+                mujoco.mj_camlight(self.model, self.data)
+                self._renderer.render(self.data, gray[f], depth[f])
         return {"gray": gray, "depth": depth}
 
     def _next_decision(self, obs: dict) -> dict:
@@ -137,7 +143,7 @@ class SocialInteractionEnv(gym.Env):
             "oracle": task.oracle(self.crowd, yaw, p),
             "rewards": list(rewards),
             "robot_pose": self.robot.pose(),
-            "stimuli": {"movement": self._movement(obs["gray"]),
+            "stimuli": {"movement": self._movement(obs["gray"]) if self.render_frames else None,
                         "sound": None if sound is None else {"direction": wrap(sound["direction"] - yaw)}},
             "scene": {"layout": self._layout, "people": self.crowd.count(), "episode": self._episode},
             "handshake_p": p,

@@ -126,8 +126,8 @@ class Crowd:
             r, a = rng.uniform(r_min, r_max), yaw + rng.uniform(-half_angle, half_angle)
             pt = np.array([r * math.cos(a), r * math.sin(a)])
             inside = x0 + 0.4 < pt[0] < x1 - 0.4 and y0 + 0.4 < pt[1] < y1 - 0.4
-            if inside and self._clearance(pt) > 0.45 and all(
-                    np.hypot(*(pt - q.pos)) > 0.7 for q in self.active()):
+            taken = [q.pos for q in self.active()] + [q.goal for q in self.active() if q.behaviour == APPROACHING]
+            if inside and self._clearance(pt) > 0.45 and all(np.hypot(*(pt - q)) > 0.7 for q in taken):
                 return pt
         return pt
 
@@ -193,7 +193,7 @@ class Crowd:
             p.engagement = float(rng.uniform(0.35, 0.6))
             self._approach(p, rng)
         elif kind == ENGAGED:
-            p.pos = self._free_point(rng, 0.9, 1.6, 0.5)
+            p.pos = self._free_point(rng, 1.0, 1.7, 0.5)
             p.behaviour, p.face_point = ENGAGED, np.zeros(2)
             p.engagement = float(rng.uniform(0.2, 0.75))
             p.timer = int(rng.integers(*cfg.patience_steps))
@@ -209,6 +209,12 @@ class Crowd:
         p.goal = self._free_point(rng, *self.cfg.stand_distance_m, 0.35, yaw)
         p.patience = int(rng.integers(*self.cfg.patience_steps))
         p.age = 0
+
+    def _step_in(self, p: Person, rng: np.random.Generator) -> None:
+        """An engaged person who stands too far for a handshake steps up to arm's length."""
+        p.behaviour = APPROACHING
+        p.goal = p.pos / p.distance() * float(rng.uniform(*self.cfg.stand_distance_m))
+        p.patience, p.age = max(p.timer, 2), 0
 
     def _leave(self, p: Person, rng: np.random.Generator) -> None:
         p.behaviour = LEAVING
@@ -245,9 +251,12 @@ class Crowd:
             if (action in (LOOK, WAVE) and p.behaviour in (PASSING, GROUP) and not p.shook
                     and p.engagement > cfg.approach_threshold and rng.random() < 0.8):
                 self._approach(p, rng, yaw)
+            elif (action in (LOOK, WAVE) and p.behaviour == ENGAGED and not p.shook
+                  and p.engagement > cfg.approach_threshold and p.distance() > cfg.stand_distance_m[1] + 0.1):
+                self._step_in(p, rng)
         if action == HANDSHAKE and target is not None:
             if success:
-                target.shook, target.shaking, target.timer = True, True, 2
+                target.shook, target.shaking, target.timer, target.patience = True, True, 2, 2
             else:
                 target.engagement = max(0.0, target.engagement - cfg.failure_annoyance)
 
@@ -270,7 +279,12 @@ class Crowd:
                     self._leave(p, rng)
             elif b in (PHOTO, GROUP) and p.timer <= 0:
                 self._leave(p, rng)
-            elif b in WALKING and (p.age > 40 or (b != APPROACHING and np.hypot(*(p.goal - p.pos)) < 0.4)):
+            elif b == APPROACHING and p.age > 12:
+                if p.distance() < 2.0:
+                    p.behaviour, p.face_point, p.vel, p.timer = ENGAGED, np.zeros(2), np.zeros(2), p.patience
+                else:
+                    self._leave(p, rng)
+            elif b in (PASSING, LEAVING) and (p.age > 40 or np.hypot(*(p.goal - p.pos)) < 0.4):
                 p.active = False
             loud = 0.0
             if b == GROUP and rng.random() < cfg.talk_probability:
@@ -301,8 +315,7 @@ class Crowd:
                 for q in present:
                     if q is not p:
                         force += self._repulse(p.pos - q.pos, 0.55)
-                if p.behaviour != APPROACHING or dist > 1.0:
-                    force += self._repulse(p.pos, 0.7)
+                force += self._repulse(p.pos, 0.6)
                 force += self._obstacles(p.pos)
                 p.vel = p.vel + force * dt
                 sp = float(np.hypot(*p.vel))
@@ -311,7 +324,8 @@ class Crowd:
                 p.pos = p.pos + p.vel * dt
                 p.pos[0] = min(max(p.pos[0], x0 + 0.25), x1 - 0.25)
                 p.pos[1] = min(max(p.pos[1], y0 - 0.5), y1 + 0.5)
-                if p.behaviour == APPROACHING and dist < 0.12 and sp < 0.3:
+                # Arrived, or held off the spot by someone standing there: stand where they are.
+                if p.behaviour == APPROACHING and (dist < 0.12 or (dist < 0.7 and sp < 0.15)) and sp < 0.3:
                     p.behaviour, p.face_point, p.vel = ENGAGED, np.zeros(2), np.zeros(2)
                     p.timer = p.patience
                 if sp > 0.15:
@@ -357,7 +371,8 @@ class Crowd:
             target[0], target[2] = 0.35, 0.8 + 0.4 * math.sin(2.5 * t + p.slot)
         if p.behaviour == ENGAGED:
             x = 1.0 if p.shaking else p.readiness(self.cfg)
-            target[0], target[2] = 0.1 + 1.15 * x, 0.25 + 0.05 * x
+            # The right hand reaches across toward the robot's right hand (adduction), as in a handshake.
+            target[0], target[1], target[2] = 0.1 + 0.95 * x, 0.08 - 0.35 * x, 0.25 + 0.15 * x
             if p.shaking:
                 target[2] += 0.15 * math.sin(12.0 * t)
         if p.wave_back > 0:

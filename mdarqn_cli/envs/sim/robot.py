@@ -34,8 +34,8 @@ class Robot:
         self.touch_sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "r_hand_touch")
 
     def reset(self) -> None:
-        """Face straight ahead, head level, no steering pending."""
-        self.yaw, self.pitch, self._pending = 0.0, 0.0, (0.0, 0.0)
+        """Face straight ahead, head at its neutral pitch, no steering pending."""
+        self.yaw, self.pitch, self._pending = 0.0, self.cfg.neutral_pitch_rad, (0.0, 0.0)
 
     def steer(self, yaw: float, pitch: float) -> None:
         """Queue a relative turn, applied at the start of the next step (clamped to the joint limits)."""

@@ -22,14 +22,16 @@ from mdarqn_cli.envs.sim.people import ENGAGED, LEAVING, PHOTO, Crowd, Person, w
 
 
 def handshake_target(crowd: Crowd, yaw: float) -> Person | None:
-    """The nearest person within reach and in front of the robot's body, if any."""
+    """Whom an offered hand reaches: of the people within reach in front of the robot's body, the most
+    willing one (highest success probability; the nearest on ties), if anyone is there."""
     cfg = crowd.cfg
-    best, best_d = None, math.inf
+    best, best_key = None, (-1.0, 0.0)
     for p in crowd.active():
         d = p.distance()
-        in_front = abs(wrap(p.bearing() - yaw)) <= cfg.hs_target_half_angle_rad
-        if in_front and d <= cfg.hs_reach_max_m and d < best_d:
-            best, best_d = p, d
+        if abs(wrap(p.bearing() - yaw)) <= cfg.hs_target_half_angle_rad and d <= cfg.hs_reach_max_m:
+            key = (success_probability(cfg, p), -d)
+            if key > best_key:
+                best, best_key = p, key
     return best
 
 

@@ -1,0 +1,229 @@
+"""The simulated social environment: real MuJoCo rendering at the real size (DESIGN.md section 5)."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing as mp
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
+
+from mdarqn_cli.constants import FRAMES, HANDSHAKE, HEIGHT, WAIT, WIDTH  # noqa: E402
+from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv  # noqa: E402
+from mdarqn_cli.envs.sim.people import ENGAGED  # noqa: E402
+from mdarqn_cli.errors import UserError  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = SocialInteractionEnv()
+    yield e
+    e.close()
+
+
+def _digest(obs: dict) -> str:
+    h = hashlib.sha256()
+    h.update(obs["gray"].tobytes())
+    h.update(obs["depth"].tobytes())
+    return h.hexdigest()
+
+
+def _run(env: SocialInteractionEnv, seed: int, actions: list[int]) -> tuple[list[str], list[float], list]:
+    obs, info = env.reset(seed=seed)
+    digests, rewards, infos = [_digest(obs)], [], [info]
+    for a in actions:
+        obs, r, _, _, info = env.step(a)
+        digests.append(_digest(obs))
+        rewards.append(r)
+        infos.append(info)
+    return digests, rewards, infos
+
+
+def test_observation_is_eight_real_frames_of_each_modality(env):
+    obs, info = env.reset(seed=3)
+    assert obs["gray"].shape == (FRAMES, HEIGHT, WIDTH) and obs["gray"].dtype == np.uint8
+    assert obs["depth"].shape == (FRAMES, HEIGHT, WIDTH) and obs["depth"].dtype == np.uint16
+    assert env.observation_space.contains(obs)
+    assert obs["gray"].std() > 5  # a lit scene, not a black or blank frame
+    for a in (1, 2, 3):
+        obs, reward, terminated, truncated, info = env.step(a)
+        assert env.observation_space.contains(obs) and terminated is False
+        assert obs["gray"][-1].std() > 5
+    assert set(info) >= {"oracle", "rewards", "robot_pose", "stimuli", "scene", "outcome"}
+    o = info["oracle"]
+    assert o["acceptable"] == sorted(o["acceptable"]) and o["best"] in o["acceptable"]
+    assert len(info["rewards"]) == 4 and info["rewards"][:3] == [0.0, 0.0, 0.0]
+    assert info["outcome"] == {"action": 3, "handshake": "success" if reward > 0 else "failure"}
+    assert info["scene"]["layout"] in SimConfig().layouts and 0 <= info["scene"]["people"] <= 6
+
+
+def test_same_seed_same_actions_give_identical_frames_and_rewards(env):
+    actions = [0, 1, 2, 3, 2, 3]
+    other = SocialInteractionEnv()
+    try:
+        a = _run(env, 11, actions)
+        b = _run(other, 11, actions)
+    finally:
+        other.close()
+    assert a[0] == b[0] and a[1] == b[1]
+    assert [i["oracle"] for i in a[2]] == [i["oracle"] for i in b[2]]
+    c = _run(env, 12, actions)
+    assert c[0][0] != a[0][0]
+
+
+def test_depth_is_z_depth_in_mm_with_zero_outside_the_sensor_limits():
+    # Camera exactly at 1.2 m, level: the bottom-centre pixel's ray meets the floor at
+    # 1.2 / tan(half vertical FOV at that pixel centre) metres ahead, independent of the scene.
+    cfg = SimConfig(layouts=("cafeteria",), max_people=0, arrival_rate=0.0, neutral_pitch_rad=0.0)
+    e = SocialInteractionEnv(cfg)
+    try:
+        obs, _ = e.reset(seed=4)
+        depth = obs["depth"][-1]
+        half = math.radians(cfg.fovy_deg / 2)
+        expected = 1000 * cfg.camera_height_m / (math.tan(half) * (HEIGHT / 2 - 0.5) / (HEIGHT / 2))
+        assert abs(int(depth[HEIGHT - 1, WIDTH // 2]) - expected) < 8
+        # The cafeteria's far wall is 7 m or more away: beyond the sensor's far limit, so no reading.
+        assert depth[HEIGHT // 2, WIDTH // 2] == 0
+        nonzero = obs["depth"][obs["depth"] > 0]
+        assert nonzero.min() >= cfg.depth_near_mm and nonzero.max() <= cfg.depth_far_mm
+    finally:
+        e.close()
+
+
+def test_reward_equals_the_counterfactual_reward_announced_before_the_action():
+    e = SocialInteractionEnv(render=False)
+    rng = np.random.default_rng(0)
+    _, info = e.reset(seed=21)
+    successes_where_acceptable = successes = 0
+    for _ in range(600):
+        a = int(rng.integers(4))
+        before = info
+        _, r, _, truncated, info = e.step(a)
+        assert r == before["rewards"][a]
+        assert before["rewards"][HANDSHAKE] in (1.0, -0.1)
+        if a == HANDSHAKE and r > 0:
+            successes += 1
+            successes_where_acceptable += HANDSHAKE in before["oracle"]["acceptable"]
+            assert info["outcome"]["handshake"] == "success"
+        if truncated:
+            _, info = e.reset()
+    assert successes >= 5
+    assert successes_where_acceptable / successes >= 0.6
+
+
+def test_failure_penalty_sets_the_reward_of_a_failed_handshake():
+    e = SocialInteractionEnv(SimConfig(max_people=0, arrival_rate=0.0), failure_penalty=0.5, render=False)
+    _, info = e.reset(seed=1)
+    assert info["rewards"] == [0.0, 0.0, 0.0, -0.5]
+    _, r, _, _, info = e.step(HANDSHAKE)
+    assert r == -0.5 and info["outcome"]["handshake"] == "failure"
+    assert info["oracle"] == {"acceptable": [WAIT], "best": WAIT}
+
+
+def test_steering_turns_the_view_and_is_clamped_to_the_joint_limits(env):
+    cfg = env.config
+    obs0, info = env.reset(seed=5)
+    still, _, _, _, _ = env.step(WAIT)
+    env.reset(seed=5)
+    env.steer(0.5, -0.2)
+    turned, _, _, _, info = env.step(WAIT)
+    assert info["robot_pose"]["yaw"] == pytest.approx(0.5)
+    assert info["robot_pose"]["pitch"] == pytest.approx(cfg.neutral_pitch_rad - 0.2)
+    assert np.abs(turned["gray"][-1].astype(int) - still["gray"][-1].astype(int)).mean() > 3
+    env.steer(10.0, 10.0)
+    _, _, _, _, info = env.step(WAIT)
+    assert info["robot_pose"] == {"yaw": cfg.yaw_limit_rad, "pitch": cfg.pitch_max_rad}
+
+
+def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
+    cfg = SimConfig(layouts=("corridor",), max_people=1, arrival_rate=0.0)
+    e = SocialInteractionEnv(cfg)
+    try:
+        nearest = {}
+        for engagement in (0.95, 0.05):
+            e.reset(seed=2)
+            p = e.crowd.people[0]
+            p.active, p.dressed, p.behaviour, p.shook = True, False, ENGAGED, False
+            p.pos, p.vel, p.heading, p.height = np.array([1.3, 0.0]), np.zeros(2), math.pi, 1.72
+            p.face_point, p.engagement, p.timer, p.joints = np.zeros(2), engagement, 50, np.zeros(8)
+            obs, _, _, _, info = e.step(WAIT)
+            centre = obs["depth"][-1][:, WIDTH // 2 - 60: WIDTH // 2 + 60]
+            nearest[engagement] = int(centre[centre > 0].min())
+            assert (HANDSHAKE in info["oracle"]["acceptable"]) == (engagement > 0.5)
+        # Torso front at about 1.3 - 0.11 - 0.13 (camera ahead of the body axis) = 1.06 m; the held-out
+        # hand reaches about half a metre closer.
+        assert nearest[0.05] > 1000
+        assert nearest[0.95] < 850
+    finally:
+        e.close()
+
+
+def test_scene_is_redrawn_after_scene_steps():
+    e = SocialInteractionEnv(SimConfig(scene_steps=3), render=False)
+    _, info = e.reset(seed=7)
+    assert info["scene"]["episode"] == 0
+    flags = [e.step(0)[3] for _ in range(3)]
+    assert flags == [False, False, True]
+    _, info = e.reset()
+    assert info["scene"]["episode"] == 1
+    _, info = e.reset(seed=7)
+    assert info["scene"]["episode"] == 0
+
+
+def test_sim_config_from_dict_rejects_unknown_keys_and_round_trips():
+    cfg = SimConfig.from_dict({"max_people": 3, "layouts": ["corridor"]})
+    assert cfg.max_people == 3 and cfg.layouts == ("corridor",)
+    assert SimConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(UserError, match="max_peple"):
+        SimConfig.from_dict({"max_peple": 3})
+    with pytest.raises(UserError, match="layouts"):
+        SimConfig.from_dict({"layouts": ["moon"]})
+
+
+def test_registered_gymnasium_id():
+    import gymnasium as gym
+
+    import mdarqn_cli.envs  # noqa: F401
+
+    e = gym.make("mdarqn/SocialInteraction-v0", render=False)
+    try:
+        obs, info = e.reset(seed=0)
+        assert obs["gray"].shape == (FRAMES, HEIGHT, WIDTH) and "oracle" in info
+    finally:
+        e.close()
+
+
+def _child(seed: int, q) -> None:  # noqa: ANN001
+    e = SocialInteractionEnv()
+    digests, rewards, _ = _run(e, seed, [1, 3])
+    e.close()
+    q.put((digests, rewards))
+
+
+def test_env_runs_in_a_spawned_process_and_matches_the_parent(env):
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(13, q))
+    proc.start()
+    child = q.get(timeout=120)
+    proc.join(timeout=60)
+    assert proc.exitcode == 0
+    assert child == _run(env, 13, [1, 3])[:2]
+
+
+def test_preview_command_writes_a_contact_sheet(tmp_path):
+    from PIL import Image
+
+    from mdarqn_cli.cli.env import app
+
+    result = CliRunner().invoke(app, ["preview", "--steps", "2", "--out", str(tmp_path / "p"), "--seed", "1"])
+    assert result.exit_code == 0, result.output
+    png = tmp_path / "p" / "preview.png"
+    with Image.open(png) as im:
+        assert im.format == "PNG"
+        assert im.size == (6 * WIDTH // 2, 2 * (HEIGHT // 2 + 16))
