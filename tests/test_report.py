@@ -75,7 +75,8 @@ def write_collect(root: Path, day: int, steps: int, actions: list[int], success:
 def write_learn(root: Path, day: int, curve: list[dict], done_metrics: dict | None = None) -> None:
     d = root / f"day_{day:02d}" / "learn"
     d.mkdir(parents=True)
-    (d / "metrics.jsonl").write_text("".join(json.dumps({"update": i + 1, **r}) + "\n" for i, r in enumerate(curve)))
+    lines = [json.dumps({"update": i + 1, **r}) + "\n" for i, r in enumerate(curve)]
+    (d / "metrics.jsonl").write_text("".join(lines))
     done(d, day, done_metrics if done_metrics is not None else {"updates": len(curve), "experiences": 20})
 
 
@@ -89,7 +90,8 @@ def write_evaluate(root: Path, day: int, accuracy: float | None, tpr: float | No
                    streams: tuple[str, ...] = ("gray", "depth")) -> None:
     d = root / f"day_{day:02d}" / "evaluate"
     (d / "attention").mkdir(parents=True)
-    test = {"fused": {"steps": 8, "accuracy": accuracy, "tpr": tpr, "fpr": fpr, "positives": 2, "negatives": 6}}
+    test = {"fused": {"steps": 8, "accuracy": accuracy, "tpr": tpr, "fpr": fpr, "positives": 2,
+                      "negatives": 6}}
     for m in streams:
         test[m] = {"steps": 8, "accuracy": 0.5, "tpr": None, "fpr": 0.0, "positives": 2, "negatives": 6}
     overlays = overlays or []
@@ -101,11 +103,13 @@ def write_evaluate(root: Path, day: int, accuracy: float | None, tpr: float | No
                         "handshake_ratio": hs_success / hs_attempts if hs_attempts else None},
                "overlays": overlays}
     (d / "metrics.json").write_text(json.dumps(metrics))
-    done(d, day, {"accuracy": accuracy, "tpr": tpr, "fpr": fpr, "handshake_ratio": metrics["live"]["handshake_ratio"]})
+    done(d, day, {"accuracy": accuracy, "tpr": tpr, "fpr": fpr,
+                  "handshake_ratio": metrics["live"]["handshake_ratio"]})
 
 
-def full_day(root: Path, day: int, accuracy: float, *, tpr: float = 0.5, fpr: float = 0.25, hs: tuple = (3, 4),
-             streams: tuple[str, ...] = ("gray", "depth"), overlays: list[dict] | None = None) -> None:
+def full_day(root: Path, day: int, accuracy: float, *, tpr: float = 0.5, fpr: float = 0.25,
+             hs: tuple = (3, 4), streams: tuple[str, ...] = ("gray", "depth"),
+             overlays: list[dict] | None = None) -> None:
     write_collect(root, day, 10, [1, 2, 3, 4], 1, 3, 0.2)
     write_simple_stages(root, day)
     write_learn(root, day, [{m: {"td_loss": 0.1, "mean_max_q": 0.5} for m in streams}])
@@ -161,17 +165,17 @@ def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     write_collect(root, 2, 30, [5, 5, 10, 10], 6, 2, 0.6)
     t = collection_table(read_run(root))
     d1 = t.row("1")
-    assert d1["Steps"] == "10" and d1["Actions W/L/Wv/H"] == "1/2/3/4"
-    assert d1["Handshake success"] == "1" and d1["Handshake failure"] == "3"
-    assert d1["Success ratio"] == "0.250"  # 1 / (1 + 3)
+    assert d1["Steps"] == "10" and d1["W/L/Wv/H"] == "1/2/3/4"
+    assert d1["HS success"] == "1" and d1["HS failure"] == "3"
+    assert d1["HS success ratio"] == "0.250"  # 1 / (1 + 3)
     assert d1["Exploration rate"] == "0.800"  # 1 - 0.2
-    assert d1["Robot steps"] == "2009" and d1["Robot success"] == "83" and d1["Robot failure"] == "409"
-    assert d1["Robot success ratio"] == "0.169"  # 83 / 492
-    assert t.row("2")["Success ratio"] == "0.750"  # 6 / 8
+    assert d1["Robot steps"] == "2009" and d1["Robot HS success"] == "83" and d1["Robot HS failure"] == "409"
+    assert d1["Robot HS success ratio"] == "0.169"  # 83 / 492
+    assert t.row("2")["HS success ratio"] == "0.750"  # 6 / 8
     assert t.row("3")["Steps"] == "pending" and t.row("3")["Robot steps"] == "620"
     tot = t.row("all")
-    assert tot["Steps"] == "40" and tot["Actions W/L/Wv/H"] == "6/7/13/14"
-    assert tot["Success ratio"] == "0.583"  # 7 / 12
+    assert tot["Steps"] == "40" and tot["W/L/Wv/H"] == "6/7/13/14"
+    assert tot["HS success ratio"] == "0.583"  # 7 / 12
     assert tot["Exploration rate"] == "0.500"  # 1 - (0.2 * 10 + 0.6 * 30) / 40
     assert tot["Robot steps"] == str(2009 + 2009 + 620)
 
@@ -181,8 +185,8 @@ def test_learning_table_takes_done_metrics_else_the_mean_of_metrics_jsonl(tmp_pa
     curve = [{"gray": {"td_loss": 0.1, "mean_max_q": 1.0}, "depth": {"td_loss": 0.5, "mean_max_q": 2.0}},
              {"gray": {"td_loss": 0.3, "mean_max_q": 3.0}, "depth": {"td_loss": 0.7, "mean_max_q": 4.0}}]
     write_learn(root, 1, curve, {"updates": 2, "experiences": 18})  # no per-stream means: from the curve
-    write_learn(root, 2, curve, {"updates": 2, "experiences": 36, "gray_td_loss": 0.25, "gray_mean_max_q": 9.0,
-                                 "depth_td_loss": 0.125, "depth_mean_max_q": 8.0})
+    write_learn(root, 2, curve, {"updates": 2, "experiences": 36, "gray_td_loss": 0.25,
+                                 "gray_mean_max_q": 9.0, "depth_td_loss": 0.125, "depth_mean_max_q": 8.0})
     t = learning_table(read_run(root))
     assert t.row("1")["gray TD loss"] == "0.2000" and t.row("1")["gray mean max-Q"] == "2.0000"
     assert t.row("1")["depth TD loss"] == "0.6000" and t.row("1")["depth mean max-Q"] == "3.0000"
@@ -344,7 +348,7 @@ def test_fig5_groups_members_by_failure_penalty(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="runs a real one-day smoke campaign (about a minute on 2 cores): set MDARQN_SLOW=1")
+                    reason="runs a real one-day smoke campaign (1-2 minutes on 2 cores): set MDARQN_SLOW=1")
 def test_report_of_a_real_smoke_campaign(tmp_path):
     from mdarqn_cli.config import resolve
     from mdarqn_cli.protocol.campaign import Campaign

@@ -18,9 +18,10 @@ body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; mar
 h1 { font-size: 1.6em; margin-bottom: 0.2em; } h2 { border-bottom: 2px solid #ddd; padding-bottom: 4px;
        margin-top: 1.8em; } h3 { margin-bottom: 0.3em; }
 .meta { color: #555; font-size: 0.92em; }
-table { border-collapse: collapse; font-size: 0.85em; margin: 8px 0; }
-th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; white-space: nowrap; }
-th { background: #f0f3f7; } td:first-child, th:first-child { text-align: left; }
+table { border-collapse: collapse; font-size: 0.82em; margin: 8px 0; }
+th, td { border: 1px solid #ccc; padding: 3px 6px; text-align: right; white-space: nowrap; }
+th { background: #f0f3f7; } th.group { text-align: center; background: #e3e9f1; }
+td:first-child, th:first-child { text-align: left; }
 tr:nth-child(even) td { background: #fafafa; }
 td.pending { color: #999; font-style: italic; } td.progress { color: #b36b00; font-style: italic; }
 .note { color: #555; font-size: 0.85em; max-width: 1000px; }
@@ -58,6 +59,9 @@ def _cell_class(text: str) -> str:
 
 def table_html(t: Table) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in t.columns)
+    if t.groups:
+        top = "".join(f'<th colspan="{n}" class="group">{html.escape(g)}</th>' for g, n in t.groups)
+        head = f"{top}</tr><tr>{head}"
     body = "\n".join("<tr>" + "".join(f"<td{_cell_class(c)}>{html.escape(c)}</td>" for c in r) + "</tr>"
                      for r in t.rows)
     note = f'<p class="note">{html.escape(t.note)}</p>' if t.note else ""

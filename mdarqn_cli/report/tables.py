@@ -25,6 +25,7 @@ class Table:
     columns: list[str]
     rows: list[list[str]]
     note: str = ""
+    groups: list[tuple[str, int]] = field(default_factory=list)  # header row above: (label, columns spanned)
 
     def row(self, key: str) -> dict[str, str]:
         for r in self.rows:
@@ -70,10 +71,9 @@ def day_state(rec: DayRecord) -> str:
 
 def collection_table(run: RunData) -> Table:
     """Per day of collection: steps, action counts, handshake outcomes, exploration; the real robot beside."""
-    cols = ["Day", "Steps", f"Actions {ACTION_LETTERS}", "Handshake success", "Handshake failure",
-            "Success ratio", "Exploration rate",
-            "Robot steps", f"Robot actions {ACTION_LETTERS}", "Robot success", "Robot failure",
-            "Robot success ratio"]
+    cols = ["Day", "Steps", ACTION_LETTERS, "HS success", "HS failure", "HS success ratio",
+            "Exploration rate", "Robot steps", f"Robot {ACTION_LETTERS}", "Robot HS success",
+            "Robot HS failure", "Robot HS success ratio"]
     rows = []
     tot = {"steps": 0, "actions": [0, 0, 0, 0], "s": 0, "f": 0, "greedy": 0.0, "days": 0}
     for rec in run.days:
@@ -101,10 +101,12 @@ def collection_table(run: RunData) -> Table:
     real_steps = sum(d.steps for d in REAL_ROBOT_DAYS[:len(run.days)])
     rows.append(["all", *sim_tot, str(real_steps), "/".join(map(str, real_acts)), str(real_s), str(real_f),
                  fmt(ratio(real_s, real_s + real_f))])
-    note = ("Success ratio = successful / (successful + failed) handshakes; exploration rate = share of "
-            "non-greedy (epsilon) steps. Robot = the real robot's day in the paper's 14-day campaign "
-            "(the authors' released histories); the row `all` sums the days of this campaign on both sides.")
-    return Table("Collection per day: simulation vs the real robot", cols, rows, note)
+    note = ("W/L/Wv/H = steps of wait / look / wave / handshake; HS = handshakes; success ratio = successful "
+            "/ (successful + failed); exploration rate = share of non-greedy (epsilon) steps. Real robot = "
+            "the same day of the paper's 14-day campaign (the authors' released histories); the row `all` "
+            "sums the days of this campaign on both sides.")
+    return Table("Collection per day: simulation vs the real robot", cols, rows, note,
+                 groups=[("", 1), ("This campaign (simulation)", 6), ("Real robot (paper)", 5)])
 
 
 def _robot_cells(day: int) -> list[str]:
