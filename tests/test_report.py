@@ -166,10 +166,10 @@ def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     t = collection_table(read_run(root))
     d1 = t.row("1")
     assert d1["Steps"] == "10" and d1["W/L/Wv/H"] == "1/2/3/4"
-    assert d1["HS success"] == "1" and d1["HS failure"] == "3"
+    assert d1["HS success/failure"] == "1/3"
     assert d1["HS success ratio"] == "0.250"  # 1 / (1 + 3)
     assert d1["Exploration rate"] == "0.800"  # 1 - 0.2
-    assert d1["Robot steps"] == "2009" and d1["Robot HS success"] == "83" and d1["Robot HS failure"] == "409"
+    assert d1["Robot steps"] == "2009" and d1["Robot HS success/failure"] == "83/409"
     assert d1["Robot HS success ratio"] == "0.169"  # 83 / 492
     assert t.row("2")["HS success ratio"] == "0.750"  # 6 / 8
     assert t.row("3")["Steps"] == "pending" and t.row("3")["Robot steps"] == "620"
@@ -177,7 +177,8 @@ def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     assert tot["Steps"] == "40" and tot["W/L/Wv/H"] == "6/7/13/14"
     assert tot["HS success ratio"] == "0.583"  # 7 / 12
     assert tot["Exploration rate"] == "0.500"  # 1 - (0.2 * 10 + 0.6 * 30) / 40
-    assert tot["Robot steps"] == str(2009 + 2009 + 620)
+    assert tot["Robot steps"] == str(2009 + 2009)  # the days collected here: 1 and 2
+    assert tot["Robot HS success/failure"] == f"{83 + 119}/{409 + 367}"
 
 
 def test_learning_table_takes_done_metrics_else_the_mean_of_metrics_jsonl(tmp_path):
@@ -288,7 +289,9 @@ def make_sweep(tmp_path: Path) -> Path:
         full_day(r, 2, acc, tpr=tpr, fpr=fpr, hs=hs)
     for seed, acc in enumerate([0.5, 0.7]):
         r = make_campaign(sweep / f"mdqn_s{seed}", days=2, model="mdqn", seed=seed)
-        full_day(r, 1, acc)
+        full_day(r, 1, acc if seed == 0 else 0.2)
+        if seed == 1:
+            full_day(r, 2, acc)  # seed 0 is still on day 2: its day 1 counts
     r = make_campaign(sweep / "noaug_s0", days=2, augment=False)
     full_day(r, 1, 0.75)
     make_campaign(sweep / "noaug_s1", days=2, augment=False, seed=1)  # not started: no row value
@@ -301,7 +304,7 @@ def test_table1_mean_and_sample_std_over_seeds_beside_the_paper(tmp_path):
     t = table1(members)
     assert [r[0] for r in t.rows] == ["MDARQN(Aug)", "MDARQN", "MDQN"]
     aug = t.row("MDARQN(Aug)")
-    assert aug["Seeds (n)"] == "3"
+    assert aug["Seeds (n)"] == "3" and aug["Evaluated day"] == "2"
     assert aug["Accuracy"] == "0.800 ± 0.100"  # mean(0.8, 0.9, 0.7), sqrt(0.02 / 2)
     assert aug["TPR"] == "0.700 ± 0.100"
     assert aug["FPR"] == "0.200 ± 0.100"
@@ -309,7 +312,7 @@ def test_table1_mean_and_sample_std_over_seeds_beside_the_paper(tmp_path):
     assert aug["Handshake ratio (paper)"] == "0.74"
     mdqn = t.row("MDQN")
     assert mdqn["Accuracy"] == f"0.600 ± {math.sqrt(0.02):.3f}" and mdqn["Seeds (n)"] == "2"
-    assert mdqn["Handshake ratio (paper)"] == "0.48"
+    assert mdqn["Handshake ratio (paper)"] == "0.48" and mdqn["Evaluated day"] == "1-2"
     noaug = t.row("MDARQN")
     assert noaug["Seeds (n)"] == "1" and noaug["Accuracy"] == "0.750"
 

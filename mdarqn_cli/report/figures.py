@@ -15,9 +15,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from mdarqn_cli.constants import ACTIONS  # noqa: E402
-from mdarqn_cli.report.paper import PAPER_TABLE1, TABLE1_METRICS, real_robot_day  # noqa: E402
+from mdarqn_cli.report.paper import TABLE1_METRICS, real_robot_day  # noqa: E402
 from mdarqn_cli.report.rundata import RunData  # noqa: E402
-from mdarqn_cli.report.tables import METRIC_NAMES, Variant, last_metrics, mean_std  # noqa: E402
+from mdarqn_cli.report.tables import METRIC_NAMES, Variant, last_metrics, mean_std, paper_values  # noqa: E402
 
 DPI = 100
 ACTION_COLOURS = ("#9e9e9e", "#1f77b4", "#ff7f0e", "#2ca02c")
@@ -149,7 +149,7 @@ def table1_figure(rows: list[Variant], path: Path) -> Path | None:
         stats = [mean_std([g[m] for g in got]) for m in TABLE1_METRICS]
         ax.bar(xs, [s[0] or 0.0 for s in stats], width * 0.9, yerr=[s[1] or 0.0 for s in stats], capsize=3,
                label=f"{v.label} (n={len(got)})")
-        paper = PAPER_TABLE1.get(v.base, {}) if not v.qualifiers else {}
+        paper = paper_values(v)
         px = [x for x, m in zip(xs, TABLE1_METRICS, strict=True) if paper.get(m) is not None]
         py = [paper[m] for m in TABLE1_METRICS if paper.get(m) is not None]
         if px:
@@ -176,6 +176,9 @@ def penalty_figure(groups: dict[str, dict[float, list[float]]], path: Path) -> P
         stats = [mean_std(g[p]) for p in pens]
         ax.errorbar(pens, [s[0] for s in stats], yerr=[s[1] or 0.0 for s in stats], fmt="o-", capsize=3,
                     label=label)
+    all_pens = sorted({p for g in groups.values() for p in g})
+    ax.set_xticks(all_pens)
+    ax.set_xticklabels([f"{p:g}" for p in all_pens])
     ax.set_xlabel("failure penalty (reward of a failed handshake = -penalty)")
     ax.set_ylabel("test accuracy (0 to 1)")
     ax.set_ylim(0, 1.03)

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from mdarqn_cli.report.paper import PAPER_TABLE1, REAL_ROBOT_DAYS, TABLE1_METRICS, TABLE1_ROWS, real_robot_day
+from mdarqn_cli.report.paper import PAPER_TABLE1, TABLE1_METRICS, TABLE1_ROWS, real_robot_day
 from mdarqn_cli.report.rundata import DayRecord, RunData
 
 NA = "n/a"
@@ -71,50 +71,41 @@ def day_state(rec: DayRecord) -> str:
 
 def collection_table(run: RunData) -> Table:
     """Per day of collection: steps, action counts, handshake outcomes, exploration; the real robot beside."""
-    cols = ["Day", "Steps", ACTION_LETTERS, "HS success", "HS failure", "HS success ratio",
-            "Exploration rate", "Robot steps", f"Robot {ACTION_LETTERS}", "Robot HS success",
-            "Robot HS failure", "Robot HS success ratio"]
+    cols = ["Day", "Steps", ACTION_LETTERS, "HS success/failure", "HS success ratio", "Exploration rate",
+            "Robot steps", f"Robot {ACTION_LETTERS}", "Robot HS success/failure", "Robot HS success ratio"]
     rows = []
-    tot = {"steps": 0, "actions": [0, 0, 0, 0], "s": 0, "f": 0, "greedy": 0.0, "days": 0}
+    steps, acts, succ, fail, greedy, collected = 0, [0, 0, 0, 0], 0, 0, 0.0, []
     for rec in run.days:
         c = rec.collect
         if c is None:
-            state = rec.states["collect"]
-            sim = [state] * 6
-        else:
-            acts = [int(a) for a in c.get("actions", [0, 0, 0, 0])]
-            s, f = int(c.get("handshake_success", 0)), int(c.get("handshake_failure", 0))
-            sim = [fmt(int(c.get("steps", 0))), "/".join(map(str, acts)), str(s), str(f),
-                   fmt(rec.collect_ratio), fmt(rec.exploration_rate)]
-            tot["steps"] += int(c.get("steps", 0))
-            tot["actions"] = [x + y for x, y in zip(tot["actions"], acts, strict=True)]
-            tot["s"], tot["f"] = tot["s"] + s, tot["f"] + f
-            tot["greedy"] += float(c.get("greedy_share", 0.0)) * int(c.get("steps", 0))
-            tot["days"] += 1
-        rows.append([str(rec.day), *sim, *_robot_cells(rec.day)])
-    real_s = sum(d.handshake_success for d in REAL_ROBOT_DAYS[:len(run.days)])
-    real_f = sum(d.handshake_failure for d in REAL_ROBOT_DAYS[:len(run.days)])
-    real_acts = [sum(d.actions[a] for d in REAL_ROBOT_DAYS[:len(run.days)]) for a in range(4)]
-    sim_tot = [str(tot["steps"]), "/".join(map(str, tot["actions"])), str(tot["s"]), str(tot["f"]),
-               fmt(ratio(tot["s"], tot["s"] + tot["f"])),
-               fmt(1 - tot["greedy"] / tot["steps"] if tot["steps"] else None)]
-    real_steps = sum(d.steps for d in REAL_ROBOT_DAYS[:len(run.days)])
-    rows.append(["all", *sim_tot, str(real_steps), "/".join(map(str, real_acts)), str(real_s), str(real_f),
-                 fmt(ratio(real_s, real_s + real_f))])
+            rows.append([str(rec.day), *[rec.states["collect"]] * 5, *_robot_cells([rec.day])])
+            continue
+        n, a = int(c.get("steps", 0)), [int(x) for x in c.get("actions", [0, 0, 0, 0])]
+        s, f = int(c.get("handshake_success", 0)), int(c.get("handshake_failure", 0))
+        rows.append([str(rec.day), str(n), "/".join(map(str, a)), f"{s}/{f}", fmt(rec.collect_ratio),
+                     fmt(rec.exploration_rate), *_robot_cells([rec.day])])
+        steps, succ, fail = steps + n, succ + s, fail + f
+        acts = [x + y for x, y in zip(acts, a, strict=True)]
+        greedy += float(c.get("greedy_share", 0.0)) * n
+        collected.append(rec.day)
+    rows.append(["all", str(steps), "/".join(map(str, acts)), f"{succ}/{fail}", fmt(ratio(succ, succ + fail)),
+                 fmt(1 - greedy / steps if steps else None), *_robot_cells(collected)])
     note = ("W/L/Wv/H = steps of wait / look / wave / handshake; HS = handshakes; success ratio = successful "
             "/ (successful + failed); exploration rate = share of non-greedy (epsilon) steps. Real robot = "
             "the same day of the paper's 14-day campaign (the authors' released histories); the row `all` "
-            "sums the days of this campaign on both sides.")
+            "sums, on both sides, the days this campaign has collected.")
     return Table("Collection per day: simulation vs the real robot", cols, rows, note,
-                 groups=[("", 1), ("This campaign (simulation)", 6), ("Real robot (paper)", 5)])
+                 groups=[("", 1), ("This campaign (simulation)", 5), ("Real robot (paper)", 4)])
 
 
-def _robot_cells(day: int) -> list[str]:
-    r = real_robot_day(day)
-    if r is None:
-        return [NA] * 5
-    return [str(r.steps), "/".join(map(str, r.actions)), str(r.handshake_success), str(r.handshake_failure),
-            fmt(r.success_ratio)]
+def _robot_cells(days: list[int]) -> list[str]:
+    """The real robot's steps, actions, handshake outcomes and success ratio summed over `days`."""
+    real = [r for d in days if (r := real_robot_day(d)) is not None]
+    if days and not real:
+        return [NA] * 4
+    acts = [sum(r.actions[a] for r in real) for a in range(4)]
+    s, f = sum(r.handshake_success for r in real), sum(r.handshake_failure for r in real)
+    return [str(sum(r.steps for r in real)), "/".join(map(str, acts)), f"{s}/{f}", fmt(ratio(s, s + f))]
 
 
 def learning_table(run: RunData) -> Table:
@@ -256,7 +247,7 @@ def fmt_mean_std(xs: list[float | None], n_row: int) -> str:
     return cell + (f" (n={n})" if n != n_row else "")
 
 
-def _paper_values(v: Variant) -> dict[str, float | None]:
+def paper_values(v: Variant) -> dict[str, float | None]:
     """The paper's row for a variant at the paper's setting (both streams, attention, penalty 0.1)."""
     paper = PAPER_TABLE1.get(v.base)
     extra = [q for q in v.qualifiers if q not in ("gray+depth", "attention", "penalty 0.1", "aug")]
@@ -270,7 +261,7 @@ METRIC_NAMES = {"accuracy": "Accuracy", "tpr": "TPR", "fpr": "FPR", "handshake_r
 
 def table1(members: list[RunData]) -> Table:
     """Table I: per variant, mean ± sample std over seeds of the last evaluated day, beside the paper's."""
-    cols = ["Model", "Seeds (n)"]
+    cols = ["Model", "Seeds (n)", "Evaluated day"]
     for k in TABLE1_METRICS:
         cols += [METRIC_NAMES[k], f"{METRIC_NAMES[k]} (paper)"]
     rows = []
@@ -278,8 +269,9 @@ def table1(members: list[RunData]) -> Table:
         got = [m for m in (last_metrics(r) for r in v.members) if m is not None]
         if not got:
             continue
-        paper = _paper_values(v)
-        row = [v.label, str(len(got))]
+        paper = paper_values(v)
+        days = sorted({g["day"] for g in got})
+        row = [v.label, str(len(got)), str(days[0]) if len(days) == 1 else f"{days[0]}-{days[-1]}"]
         for k in TABLE1_METRICS:
             row += [fmt_mean_std([g[k] for g in got], len(got)), fmt(paper.get(k), 2)]
         rows.append(row)
