@@ -6,6 +6,11 @@ from pathlib import Path
 
 import typer
 
+HELP = ("Write PATH/report/index.html (self-contained, figures beside it) and index.md.\n\n"
+        "A campaign gets per-day collection (beside the real robot's days), learning and evaluation tables "
+        "and figures, and Fig. 3/4-style decision panels. A sweep (a folder of campaigns) gets Table I "
+        "beside the paper's and, where the failure penalty varies, Fig. 5. Works on a campaign in progress.")
+
 
 def report(
     path: Path = typer.Argument(..., help="A campaign's run directory, or a sweep's folder of campaigns."),
@@ -30,4 +35,4 @@ def report(
 
 def register(app: typer.Typer) -> None:
     """Add `report` as a top-level command of the main app."""
-    app.command("report")(report)
+    app.command("report", help=HELP)(report)
