@@ -60,7 +60,7 @@ def run(
     else:
         _summary(result)
     if not result.ok:
-        raise typer.Exit(code=1)
+        raise SystemExit(1)  # not typer.Exit: the main app runs click with standalone_mode=False, which drops it
 
 
 def _summary(result: SweepResult) -> None:
