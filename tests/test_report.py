@@ -240,6 +240,21 @@ def test_in_progress_campaign_reports_pending_days(tmp_path):
     assert "| 2 | in progress (learn) |" in md and "| 3 | pending |" in md
 
 
+def test_a_failed_stage_shows_as_failed_until_it_is_restarted(tmp_path):
+    root = make_campaign(tmp_path / "c", days=2)
+    write_collect(root, 1, 10, [1, 2, 3, 4], 1, 3, 0.2)
+    (root / "day_01" / "augment.partial").mkdir(parents=True)
+    ev = [{"event": "stage_started", "day": 1, "stage": "augment"},
+          {"event": "stage_failed", "day": 1, "stage": "augment", "error": "boom"}]
+    (root / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in ev) + '{"event": "sta')
+    run = read_run(root)
+    assert run.days[0].states["augment"] == "failed"
+    assert 'class="failed"' in report(root).read_text()
+    with open(root / "events.jsonl", "a") as f:
+        f.write("\n" + json.dumps({"event": "stage_started", "day": 1, "stage": "augment"}) + "\n")
+    assert read_run(root).days[0].states["augment"] == "in progress"
+
+
 def test_fresh_campaign_with_nothing_done_reports(tmp_path):
     root = make_campaign(tmp_path / "c", days=14)
     page = report(root, out=tmp_path / "elsewhere")

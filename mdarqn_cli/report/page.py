@@ -23,7 +23,8 @@ th, td { border: 1px solid #ccc; padding: 3px 6px; text-align: right; white-spac
 th { background: #f0f3f7; } th.group { text-align: center; background: #e3e9f1; }
 td:first-child, th:first-child { text-align: left; }
 tr:nth-child(even) td { background: #fafafa; }
-td.pending { color: #999; font-style: italic; } td.progress { color: #b36b00; font-style: italic; }
+td.pending { color: #999; font-style: italic; } td.failed { color: #c62828; font-weight: bold; }
+td.progress { color: #b36b00; font-style: italic; }
 .note { color: #555; font-size: 0.85em; max-width: 1000px; }
 .scroll { overflow-x: auto; }
 figure { margin: 12px 0; } figure img { max-width: 100%; border: 1px solid #eee; }
@@ -54,6 +55,8 @@ def _cell_class(text: str) -> str:
         return ' class="pending"'
     if text.startswith("in progress") or text.startswith("next:"):
         return ' class="progress"'
+    if text.startswith("failed"):
+        return ' class="failed"'
     return ""
 
 

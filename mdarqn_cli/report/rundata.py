@@ -35,7 +35,7 @@ class DayRecord:
     """One day of a campaign: stage states and what the finished stages measured."""
 
     day: int
-    states: dict[str, str]  # stage -> done | in progress | pending
+    states: dict[str, str]  # stage -> done | in progress | failed | pending
     collect: dict[str, Any] | None = None  # collect/summary.json (else the DONE metrics)
     learn: dict[str, dict[str, float]] | None = None  # stream -> {td_loss, mean_max_q} (day means)
     learn_counts: dict[str, Any] | None = None  # updates, experiences
@@ -167,10 +167,32 @@ def _learn_means(done: dict[str, Any] | None, curve: list[dict[str, Any]],
     return out or None
 
 
-def read_day(root: Path, day: int, streams: list[str]) -> DayRecord:
+def failed_stages(root: Path) -> set[tuple[int, str]]:
+    """(day, stage) whose last event in events.jsonl is a failure or an interruption; torn lines skipped."""
+    last: dict[tuple[int, str], str] = {}
+    try:
+        lines = (root / "events.jsonl").read_text().splitlines()
+    except OSError:
+        return set()
+    for line in lines:
+        try:
+            ev = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(ev, dict) and ev.get("stage") and ev.get("day") is not None:
+            last[(int(ev["day"]), str(ev["stage"]))] = str(ev.get("event"))
+    return {k for k, e in last.items() if e in ("stage_failed", "stage_interrupted")}
+
+
+def read_day(root: Path, day: int, streams: list[str],
+             failed: set[tuple[int, str]] | None = None) -> DayRecord:
     """What the run directory holds for `day`; stages not done contribute nothing but their state."""
     dd = root / f"day_{day:02d}"
-    rec = DayRecord(day=day, states={s: _stage_state(dd, s) for s in STAGES})
+    states = {s: _stage_state(dd, s) for s in STAGES}
+    for s in STAGES:
+        if states[s] != "done" and (day, s) in (failed or set()):
+            states[s] = "failed"
+    rec = DayRecord(day=day, states=states)
     if rec.states["collect"] == "done":
         summary = _json(dd / "collect" / "summary.json")
         if not isinstance(summary, dict):
@@ -202,5 +224,6 @@ def read_run(path: str | Path) -> RunData:
         raise UserError(f"{root / CAMPAIGN_FILE}: no `config` mapping in it")
     run = RunData(root=root, config=config, days=[])
     n_days = int(run.get("days", 14))
-    run.days = [read_day(root, d, run.streams) for d in range(1, n_days + 1)]
+    failed = failed_stages(root)
+    run.days = [read_day(root, d, run.streams, failed) for d in range(1, n_days + 1)]
     return run

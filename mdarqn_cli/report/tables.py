@@ -60,6 +60,9 @@ def day_state(rec: DayRecord) -> str:
         return "done"
     if all(s == "pending" for s in states.values()):
         return "pending"
+    failed = [k for k, s in states.items() if s == "failed"]
+    if failed:
+        return f"failed ({failed[0]})"
     busy = [k for k, s in states.items() if s == "in progress"]
     if busy:
         return f"in progress ({busy[0]})"
