@@ -246,8 +246,13 @@ def test_corrupt_and_foreign_files_give_one_line_errors(tmp_path: Path) -> None:
     target = chunks[len(chunks) // 2] + 9 + 200
     data[target] ^= 0x10
     path.write_bytes(bytes(data))
-    r = InteractionLogReader(path)
+    r = InteractionLogReader(path, verify=True)
     assert r.lost_chunks == 1 and not r.complete and len(r) == 5
+    fast = InteractionLogReader(path)  # indexed from the summary: the damage shows when the chunk is read
+    assert fast.complete and len(fast) == 6
+    with pytest.raises(DataError, match="damaged"):
+        for i in range(6):
+            fast.step(i)
 
 
 def test_dataset_info_counts(tmp_path: Path) -> None:
@@ -259,3 +264,21 @@ def test_dataset_info_counts(tmp_path: Path) -> None:
     assert info["handshake_successes"] == 1 and info["handshake_failures"] == 1
     assert info["reward"] == pytest.approx(0.9)
     assert info["duration_s"] == pytest.approx(8 * 0.8) and info["complete"] is True
+
+
+def test_indexed_open_agrees_with_full_scan(tmp_path: Path) -> None:
+    """A complete log opens from its summary and steps attachment; the full CRC-checked pass agrees."""
+    path = tmp_path / "log.mcap"
+    with InteractionLogWriter(path, META) as w:
+        for i in range(5):
+            g, d = frames_for(i)
+            w.write_step(record_for(i), g, None if i == 1 else d)
+            if i == 2:
+                w.flush()
+    fast, full = InteractionLogReader(path), InteractionLogReader(path, verify=True)
+    assert not fast._scan.verified and full._scan.verified and fast._scan.chunks == full._scan.chunks
+    assert fast.records() == full.records() and fast.metadata == full.metadata == META
+    for i in (4, 1, 0):
+        a, b = fast.step(i), full.step(i)
+        assert a.record == b.record and np.array_equal(a.gray, b.gray)
+        assert (a.depth is None) == (i == 1) and (i == 1 or np.array_equal(a.depth, b.depth))

@@ -39,6 +39,8 @@ from mdarqn_cli.errors import DataError, UserError
 TOPICS = {"gray": "/camera/gray", "depth": "/camera/depth"}
 STEP_TOPIC = "/rl/step"
 METADATA_NAME = "campaign"
+#: A complete log ends with every step record in one attachment, so that opening it reads no chunk.
+STEPS_ATTACHMENT = "mdarqn/steps.jsonl"
 CHUNK_SIZE = 1024 * 1024
 FRAME_NS = 100_000_000  # 10 frames/s
 DAY_NS = 86_400 * 1_000_000_000
@@ -227,7 +229,10 @@ class InteractionLogWriter:
             raise UserError("log metadata must map strings to strings")
         self.path = Path(path)
         self._tmp = self.path.with_name(self.path.name + ".resume") if _resume_from else self.path
-        self._file = open(self._tmp, "wb")  # noqa: SIM115 -- closed in close()
+        try:
+            self._file = open(self._tmp, "wb")  # noqa: SIM115 -- closed in close()
+        except OSError as e:
+            raise UserError(f"{self._tmp}: cannot write ({e.strerror})") from None
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="mdarqn")
         image_schema = self._writer.register_schema(
@@ -243,6 +248,7 @@ class InteractionLogWriter:
             topic=STEP_TOPIC, message_encoding="json", schema_id=step_schema)
         self._writer.add_metadata(METADATA_NAME, dict(sorted(metadata.items())))
         self._last: tuple[int, int] | None = None
+        self._lines: list[bytes] = []  # every record's JSON, for the steps attachment written at close
         self.n_steps = 0
         self._closed = False
         if _resume_from is not None:
@@ -289,6 +295,7 @@ class InteractionLogWriter:
                 self._writer.flush()
         for s in scan.steps[:n_steps]:
             self._last = (s.record["day"], s.record["step"])
+            self._lines.append(scan.messages[s.msg_index].payload or b"")
         self.n_steps = n_steps
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -316,10 +323,11 @@ class InteractionLogWriter:
                                          sequence=rec["step"] * FRAMES + k,
                                          data=img.SerializeToString(deterministic=True))
         t = frame_time_ns(rec["day"], rec["step"], FRAMES - 1)
-        body = dict(rec, frames=present)
+        line = json.dumps(dict(rec, frames=present), sort_keys=True, separators=(",", ":"),
+                          allow_nan=False).encode()
         self._writer.add_message(self._channels["step"], log_time=t, publish_time=t, sequence=rec["step"],
-                                 data=json.dumps(body, sort_keys=True, separators=(",", ":"),
-                                                 allow_nan=False).encode())
+                                 data=line)
+        self._lines.append(line)
         self._last = key
         self.n_steps += 1
 
@@ -330,9 +338,13 @@ class InteractionLogWriter:
         os.fsync(self._file.fileno())
 
     def close(self) -> None:
-        """Write the summary (indexes, statistics) and the footer; the log is then complete."""
+        """Write the steps attachment, the summary (indexes, statistics) and the footer: the log is complete."""
         if self._closed:
             return
+        self._writer.flush()  # the steps attachment follows the last chunk
+        self._writer.add_attachment(create_time=0, log_time=0, name=STEPS_ATTACHMENT,
+                                    media_type="application/x-ndjson",
+                                    data=b"".join(x + b"\n" for x in self._lines))
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
@@ -349,7 +361,8 @@ class InteractionLogWriter:
 # ------------------------------------------------------------------------------------------------ reader
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_ATTACHMENT, _OP_ATTACHMENT_INDEX = 7, 8, 9, 0x0A
+_OP_METADATA, _OP_METADATA_INDEX, _OP_DATA_END = 0x0C, 0x0D, 0x0F
 
 
 @dataclass
@@ -381,16 +394,22 @@ def _string(buf: memoryview | bytes, pos: int) -> tuple[str, int]:
 
 
 class _Scan:
-    """One pass over the data section: chunks (CRC-checked), channels, messages, metadata, steps."""
+    """The index of a log: chunks, channels, messages, metadata, steps.
 
-    def __init__(self, path: str | Path) -> None:
+    With `verify`, one pass over the data section (every chunk decompressed and CRC-checked; works on a
+    killed writer's file). Without, a complete log is indexed from its summary, message indexes and steps
+    attachment, and each chunk's CRC is checked when it is first read; other files get the full pass.
+    """
+
+    def __init__(self, path: str | Path, verify: bool = True) -> None:
         self.path = Path(path)
+        self.steps: list[_Step] = []
+        self.data_end = False
+        self.lost_chunks = 0
         self.chunks: list[tuple[int, int, str, int]] = []  # (file offset of data, length, compression, size)
         self.messages: list[_Msg] = []
         self.topic_of: dict[int, str] = {}
         self.metadata: dict[str, str] = {}
-        self.data_end = False
-        self.lost_chunks = 0
         self.stopped_at: str | None = None
         try:
             size = self.path.stat().st_size
@@ -399,6 +418,14 @@ class _Scan:
             raise DataError(f"{path}: cannot open ({e.strerror})") from None
         if self._f.read(8) != _MAGIC:
             raise DataError(f"{path}: not an MCAP file (bad magic)")
+        self._cache: OrderedDict[int, bytes] = OrderedDict()
+        if not verify and self._read_summary(size):
+            self.complete = True
+            self.verified = False
+            return
+        self.verified = True
+        self._f.seek(8)
+        self.chunks, self.messages, self.topic_of, self.metadata = [], [], {}, {}
         self._read_data_section(size)
         tail_ok = False
         if self.data_end and size >= 8 + 29 + 8:
@@ -407,7 +434,110 @@ class _Scan:
             tail_ok = tail[0] == _OP_FOOTER and tail[-8:] == _MAGIC
         self.complete = self.data_end and tail_ok and self.lost_chunks == 0
         self.steps = self._assemble_steps()
-        self._cache: OrderedDict[int, bytes] = OrderedDict()
+
+    def _read_summary(self, size: int) -> bool:
+        """Index a complete log from its footer, summary, message indexes and steps attachment (no chunk
+        is decompressed; CRCs are checked when a chunk is first read). False: use the full scan."""
+        f = self._f
+        try:
+            if size < 8 + 37:
+                return False
+            f.seek(size - 37)
+            tail = f.read(37)
+            if tail[0] != _OP_FOOTER or tail[-8:] != _MAGIC:
+                return False
+            summary_start = struct.unpack_from("<Q", tail, 9)[0]
+            if not 8 < summary_start < size - 37:
+                return False
+            f.seek(summary_start)
+            summary = f.read(size - 37 - summary_start)
+            chunk_index, attachment, meta = [], None, None
+            p = 0
+            while p + 9 <= len(summary):
+                op, n = summary[p], struct.unpack_from("<Q", summary, p + 1)[0]
+                body = memoryview(summary)[p + 9:p + 9 + n]
+                if op == _OP_CHANNEL:
+                    self._read_inner(op, body, -1, 0)
+                elif op == _OP_CHUNK_INDEX:
+                    chunk_index.append(self._chunk_index(body))
+                elif op == _OP_ATTACHMENT_INDEX:
+                    off, length = struct.unpack_from("<QQ", body, 0)
+                    name, _ = _string(body, 40)
+                    if name == STEPS_ATTACHMENT:
+                        attachment = (off, length)
+                elif op == _OP_METADATA_INDEX:
+                    off, length = struct.unpack_from("<QQ", body, 0)
+                    name, _ = _string(body, 16)
+                    if name == METADATA_NAME:
+                        meta = (off, length)
+                p += 9 + n
+            if attachment is None:
+                return False
+            lines = self._attachment(*attachment)
+            if meta is not None:
+                f.seek(meta[0] + 9)
+                body = f.read(meta[1] - 9)
+                _, q = _string(body, 0)
+                self.metadata = self._read_map(body, q)
+            where: dict[tuple[int, int], tuple[int, int]] = {}
+            for ci, (data_offset, clen, comp, usize, indexes) in enumerate(chunk_index):
+                self.chunks.append((data_offset, clen, comp, usize))
+                f.seek(indexes[0])
+                blob = f.read(indexes[1])
+                q = 0
+                while q + 9 <= len(blob):
+                    op, n = blob[q], struct.unpack_from("<Q", blob, q + 1)[0]
+                    if op == _OP_MESSAGE_INDEX:
+                        (cid,) = struct.unpack_from("<H", blob, q + 9)
+                        (nb,) = struct.unpack_from("<I", blob, q + 11)
+                        for lt, off in struct.iter_unpack("<QQ", blob[q + 15:q + 15 + nb]):
+                            where[(cid, lt)] = (ci, off)
+                    q += 9 + n
+            channel = {t: c for c, t in self.topic_of.items()}
+            for line in lines:
+                body = json.loads(line)
+                announced = body.pop("frames", [])
+                rec = validate_record(body)
+                frames = {}
+                for mod in announced:
+                    idx = []
+                    for k in range(FRAMES):
+                        lt = frame_time_ns(rec["day"], rec["step"], k)
+                        ci, off = where[(channel[TOPICS[mod]], lt)]
+                        idx.append(len(self.messages))
+                        self.messages.append(_Msg(channel[TOPICS[mod]], 0, lt, lt, ci, off, -1))
+                    frames[mod] = idx
+                self.steps.append(_Step(rec, frames, -1))
+            return True
+        except (DataError, KeyError, ValueError, struct.error, IndexError, UnicodeDecodeError):
+            self.steps = []
+            return False
+
+    @staticmethod
+    def _chunk_index(body: memoryview) -> tuple[int, int, str, int, tuple[int, int]]:
+        _t0, _t1, start, _length = struct.unpack_from("<QQQQ", body, 0)
+        (nmap,) = struct.unpack_from("<I", body, 32)
+        p = 36 + nmap
+        (mi_length,) = struct.unpack_from("<Q", body, p)
+        comp, p = _string(body, p + 8)
+        csize, usize = struct.unpack_from("<QQ", body, p)
+        data_offset = start + 9 + 28 + 4 + len(comp.encode()) + 8
+        return data_offset, csize, comp, usize, (start + _length, mi_length)
+
+    def _attachment(self, offset: int, length: int) -> list[bytes]:
+        self._f.seek(offset)
+        rec = self._f.read(length)
+        if rec[0] != _OP_ATTACHMENT:
+            raise ValueError("not an attachment")
+        p = 9 + 16
+        _, p = _string(rec, p)
+        _, p = _string(rec, p)
+        (n,) = struct.unpack_from("<Q", rec, p)
+        data = rec[p + 8:p + 8 + n]
+        (crc,) = struct.unpack_from("<I", rec, p + 8 + n)
+        if crc and zlib.crc32(rec[9:p + 8 + n]) != crc:
+            raise ValueError("attachment crc")
+        return data.splitlines()
 
     def _read_data_section(self, size: int) -> None:
         f = self._f
@@ -509,7 +639,13 @@ class _Scan:
         if m.chunk < 0:
             self._f.seek(m.start)
             return self._f.read(m.end - m.start)
-        return self._chunk(m.chunk)[m.start:m.end]
+        raw = self._chunk(m.chunk)
+        if m.end < 0:  # indexed from a message index: `start` is the record's offset in the chunk
+            op, n = raw[m.start], struct.unpack_from("<Q", raw, m.start + 1)[0]
+            if op != _OP_MESSAGE or m.start + 9 + n > len(raw):
+                raise DataError(f"{self.path}: a message index points outside its chunk")
+            m.start, m.end = m.start + 9 + 22, m.start + 9 + n
+        return raw[m.start:m.end]
 
     def _chunk(self, i: int) -> bytes:
         if i in self._cache:
@@ -517,11 +653,22 @@ class _Scan:
             return self._cache[i]
         off, clen, comp, usize = self.chunks[i]
         self._f.seek(off)
-        raw = self._decompress(self._f.read(clen), comp, usize)
+        try:
+            raw = self._decompress(self._f.read(clen), comp, usize)
+        except Exception:
+            raw = b""
+        if len(raw) != usize or (not self.verified and not self._crc_ok(off, comp, raw)):
+            raise DataError(f"{self.path}: chunk at byte {off} is damaged (run `mdarqn dataset recover`)")
         self._cache[i] = raw
         if len(self._cache) > 6:  # a step spans about 3 chunks: keep two steps' worth
             self._cache.popitem(last=False)
         return raw
+
+    def _crc_ok(self, data_offset: int, comp: str, raw: bytes) -> bool:
+        """The chunk's stored CRC (its header sits just before the data) against its bytes."""
+        self._f.seek(data_offset - 8 - 4 - len(comp.encode()) - 4)
+        (crc,) = struct.unpack("<I", self._f.read(4))
+        return crc == 0 or zlib.crc32(raw) == crc
 
     def _assemble_steps(self) -> list[_Step]:
         """Frames belong to the next record; keep steps whose record and announced frames are all there."""
@@ -578,13 +725,18 @@ class LoggedStep:
 
 
 class InteractionLogReader:
-    """Reads an interaction log: steps in order, random access by index, a killed writer's file too."""
+    """Reads an interaction log: steps in order, random access by index, a killed writer's file too.
 
-    def __init__(self, path: str | Path) -> None:
+    A complete log opens from its index (fast); `verify=True` reads and CRC-checks every chunk first
+    (`lost_chunks` then counts damaged ones, whose steps are dropped). An incomplete log always gets the
+    full pass, up to its last complete chunk.
+    """
+
+    def __init__(self, path: str | Path, verify: bool = False) -> None:
         self.path = Path(path)
-        self._scan = _Scan(self.path)
+        self._scan = _Scan(self.path, verify=verify)
         self.metadata: dict[str, str] = dict(self._scan.metadata)
-        #: True when the footer and summary are there and no chunk failed its CRC.
+        #: True when the footer and summary are there (and, verified, no chunk failed its CRC).
         self.complete: bool = self._scan.complete
         self.lost_chunks: int = self._scan.lost_chunks
 
@@ -634,7 +786,7 @@ def recover(src: str | Path, dst: str | Path) -> int:
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
         raise UserError(f"{dst}: recover writes a new file; choose another output path")
-    with InteractionLogReader(src) as reader:
+    with InteractionLogReader(src, verify=True) as reader:
         n = len(reader)
         with InteractionLogWriter(dst, reader.metadata) as w:
             for s in reader:
@@ -644,7 +796,7 @@ def recover(src: str | Path, dst: str | Path) -> int:
 
 def dataset_info(path: str | Path) -> dict[str, Any]:
     """Summary of a log: days, steps, action counts, rewards, handshakes, duration, completeness."""
-    with InteractionLogReader(path) as reader:
+    with InteractionLogReader(path, verify=True) as reader:
         recs = reader.records()
         info: dict[str, Any] = {"path": str(path), "complete": reader.complete,
                                 "lost_chunks": reader.lost_chunks, "metadata": reader.metadata}
