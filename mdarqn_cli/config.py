@@ -262,7 +262,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
         need(len(t) == 4 and all(a < b for a, b in zip([0.0, *t], [*t, 198.0], strict=True)),
              f"steering.{axis}: expected 4 increasing cut points inside (0, 198), got {t}")
     need(cfg.depth_max_mm > 0, "depth_max_mm: expected > 0")
-    need(cfg.device == "cpu" or cfg.device.startswith("cuda"), f"device: expected 'cpu' or 'cuda[:N]', got {cfg.device!r}")
+    need(cfg.device == "cpu" or cfg.device.startswith("cuda"),
+         f"device: expected 'cpu' or 'cuda[:N]', got {cfg.device!r}")
     if cfg.env.kind == "recorded":
         need(len(cfg.env.logs) >= 1, "env.logs: a recorded environment needs at least one log (--logs)")
     for k in ("test_steps", "live_steps", "batch"):

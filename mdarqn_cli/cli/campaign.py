@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from mdarqn_cli.cli.common import QuietOption, RichProgress, RunOption
+from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RichProgress, RunOption
 from mdarqn_cli.config import Ablation, resolve, to_yaml
 from mdarqn_cli.protocol.campaign import Campaign
 from mdarqn_cli.protocol.rundir import STAGES, find_run
@@ -20,8 +20,8 @@ def campaign_path(name: str) -> Path:
     return Path(name) if ("/" in name or name.startswith(".")) else Path("runs") / name
 
 
-def open_campaign(run: str | None, quiet: bool) -> Campaign:
-    c = Campaign.open(find_run(run))
+def open_campaign(run: str | None, quiet: bool, accept_code_change: bool = False) -> Campaign:
+    c = Campaign.open(find_run(run), accept_code_change=accept_code_change)
     c.progress, c.quiet = RichProgress(quiet), quiet
     return c
 
@@ -59,20 +59,20 @@ def new(
 
 @app.command("run")
 def run_(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
-         quiet: bool = QuietOption) -> None:
+         quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Run every stage not yet done, day by day (the same as resume)."""
-    _resume(run, until_day, quiet)
+    _resume(run, until_day, quiet, accept_code_change)
 
 
 @app.command("resume")
 def resume(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
-           quiet: bool = QuietOption) -> None:
+           quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Continue an interrupted campaign from its last checkpoint: done stages are skipped."""
-    _resume(run, until_day, quiet)
+    _resume(run, until_day, quiet, accept_code_change)
 
 
-def _resume(run: str | None, until_day: int | None, quiet: bool) -> None:
-    c = open_campaign(run, quiet)
+def _resume(run: str | None, until_day: int | None, quiet: bool, accept_code_change: bool) -> None:
+    c = open_campaign(run, quiet, accept_code_change)
     ran = c.resume(until_day)
     last = until_day or c.cfg.days
     msg = f"days run: {ran}" if ran else f"nothing to do: days 1..{last} are done"

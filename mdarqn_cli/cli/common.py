@@ -11,6 +11,8 @@ import typer
 
 RunOption = typer.Option(None, "--run", "-r", help="Campaign directory (default: $MDARQN_RUN, else the "
                          "campaign directory you stand in).", show_default=False)
+AcceptCodeOption = typer.Option(False, "--accept-code-change", help="Go on although the installed code differs "
+                                "from the code the campaign was frozen with (recorded in events.jsonl).")
 QuietOption = typer.Option(False, "--quiet", "-q", help="No progress bars; JSON lines on stdout for scripts.")
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from mdarqn_cli.cli.campaign import open_campaign
-from mdarqn_cli.cli.common import QuietOption, RunOption, emit
+from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RunOption, emit
 
 app = typer.Typer(help="Run one day of a campaign.", no_args_is_help=True)
 
@@ -14,9 +14,9 @@ app = typer.Typer(help="Run one day of a campaign.", no_args_is_help=True)
 def run(day: int = typer.Option(..., "--day", "-d", help="Day number, 1..14."), run: str = RunOption,
         force: bool = typer.Option(False, "--force", help="Discard this day and every later day, then rerun it."),
         yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask before discarding with --force."),
-        quiet: bool = QuietOption) -> None:
+        quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Run collect -> augment -> learn -> update_target -> evaluate for DAY (done stages are skipped)."""
-    c = open_campaign(run, quiet)
+    c = open_campaign(run, quiet, accept_code_change)
     if force and c.day_done(day) and not yes:
         later = [d for d in range(day, c.cfg.days + 1) if c.run.day_dir(d).exists()]
         if not typer.confirm(f"discard days {later} of {c.run.root} and rerun day {day}?", default=False):

@@ -68,8 +68,10 @@ class Campaign:
         return cls(run=run, cfg=cfg, frozen=frozen)
 
     @classmethod
-    def open(cls, path: str | Path | RunDir, *, check_code: bool = True) -> Campaign:
-        """Open a run directory; refuse one whose frozen config is invalid or whose code differs."""
+    def open(cls, path: str | Path | RunDir, *, check_code: bool = True,
+             accept_code_change: bool = False) -> Campaign:
+        """Open a run directory; refuse one whose frozen config is invalid or whose code differs
+        (unless `accept_code_change`, which the journal records)."""
         run = path if isinstance(path, RunDir) else RunDir(path)
         if not run.exists():
             raise UserError(f"{run.root}: not a campaign directory (no campaign.yaml)")
@@ -80,16 +82,20 @@ class Campaign:
             raise UserError(f"{run.campaign_file}: unreadable frozen config ({e})") from None
         except ConfigError as e:
             raise UserError(f"{run.campaign_file}: frozen config no longer valid: {e.problems[0]}") from None
-        if from_dict(frozen["config"]).to_dict() != frozen["config"]:
+        if cfg.to_dict() != frozen["config"]:
             diff = describe_difference(frozen["config"], cfg.to_dict())
             raise UserError(f"{run.campaign_file}: config schema changed since the campaign was frozen "
                             f"({'; '.join(diff[:3])})")
         if check_code and frozen.get("code_fingerprint") != code_fingerprint():
+            if accept_code_change:
+                append_event(run.root, "code_change_accepted", frozen=frozen.get("code_fingerprint"),
+                             running=code_fingerprint())
+                return cls(run=run, cfg=cfg, frozen=frozen)
             raise UserError(f"{run.root}: refused: this campaign was frozen with mdarqn "
                             f"{frozen.get('mdarqn_version')} (commit {str(frozen.get('git_commit'))[:10]}, code "
                             f"{str(frozen.get('code_fingerprint'))[:12]}) and the installed code is "
-                            f"{code_fingerprint()[:12]}; results would not be reproducible. Run it with the "
-                            f"code it was frozen with, or fork it.")
+                            f"{code_fingerprint()[:12]}; results may not reproduce. Run it with the code it was "
+                            f"frozen with, or pass --accept-code-change to go on anyway (recorded in events.jsonl)")
         return cls(run=run, cfg=cfg, frozen=frozen)
 
     # ------------------------------------------------------------------ locking

@@ -20,6 +20,7 @@ from typing import Any, Protocol
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import fsync_dir, write_json
+from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.events import append_event
 from mdarqn_cli.protocol.fingerprint import describe_difference, file_sha256, fingerprint
 from mdarqn_cli.protocol.rundir import RunDir
@@ -131,8 +132,10 @@ def run_stage(run: RunDir, cfg: CampaignConfig, mod: StageModule, day: int, *,
         raise
     outputs = {p.relative_to(partial).as_posix(): file_sha256(p)
                for p in sorted(partial.rglob("*")) if p.is_file()}
+    crash_point(mod.NAME, day)
     os.replace(partial, final)
     fsync_dir(final.parent)
+    crash_point(mod.NAME, day)
     record = {"stage": mod.NAME, "day": day, "format": mod.FORMAT, "fingerprint": fp, "config": sl,
               "inputs": inputs, "outputs": outputs, "metrics": metrics}
     write_json(final / DONE, record)

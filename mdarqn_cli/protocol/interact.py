@@ -40,7 +40,8 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
             new = steering.next_position(steering.indicators(mark, thresholds), position)
             yaw, pitch = steering.omega(new, position)
             position = new
-            turn = (-yaw, pitch)  # a mark right of centre turns the body right (negative yaw), lower looks down
+            # image x grows rightwards and y downwards; the robot's yaw > 0 turns left and pitch > 0 looks up
+            turn = (-yaw, -pitch)
         else:
             turn = stimulus_turn(info.get("stimuli"))
         env.steer(*turn)

@@ -21,6 +21,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.protocol.atomic import write_json
+from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
 from mdarqn_cli.seeding import int_seed_for, rng_for
 
@@ -72,6 +73,7 @@ def run(ctx) -> dict[str, Any]:
             for ep in range(done_eps, len(eps_ranges)):
                 _episode(cfg, day, ep, eps_ranges[ep], env, agent, schedule, writer, t0, bar)
                 writer.flush()
+                crash_point(NAME, day)
                 write_json(ckpt_path, {"episodes": ep + 1})
     finally:
         env.close()
@@ -103,6 +105,7 @@ def _episode(cfg, day, ep, span, env, agent, schedule, writer, t0, bar) -> None:
         frames = rec.pop("_obs")
         writer.write_step({"day": day, "episode": ep, **rec}, frames.get("gray"), frames.get("depth"))
         bar.advance(1)
+        crash_point(NAME, day)
 
 
 def summarize(log_path: Path) -> dict[str, Any]:

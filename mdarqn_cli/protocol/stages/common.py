@@ -83,7 +83,8 @@ def make_sim(cfg: CampaignConfig):
                                 failure_penalty=cfg.reward.failure_penalty)
 
 
-def stimulus_turn(stimuli: dict[str, Any] | None, fov_deg: tuple[float, float] = (57.0, 44.0)) -> tuple[float, float]:
+def stimulus_turn(stimuli: dict[str, Any] | None,
+                  fov_deg: tuple[float, float] = (57.0, 44.0)) -> tuple[float, float]:
     """Non-greedy steering (DESIGN section 4): look towards movement, else a sound, else keep still.
 
     A movement at pixel (x, y) of the 320x240 frame turns the head by the angle that centres it.
@@ -94,7 +95,7 @@ def stimulus_turn(stimuli: dict[str, Any] | None, fov_deg: tuple[float, float] =
     if mv is not None:
         x, y = float(mv[0]), float(mv[1])
         yaw = -(x - WIDTH / 2) / WIDTH * math.radians(fov_deg[0])
-        pitch = (y - HEIGHT / 2) / HEIGHT * math.radians(fov_deg[1])
+        pitch = -(y - HEIGHT / 2) / HEIGHT * math.radians(fov_deg[1])  # pitch > 0 looks up
         return yaw, pitch
     snd = stimuli.get("sound")
     if snd is not None and snd.get("direction") is not None:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
 from mdarqn_cli.seeding import rng_for
 
@@ -142,10 +143,12 @@ def run(ctx) -> dict[str, Any]:
                                               "mean_max_q": float(out[m]["mean_max_q"])} for m in streams}}
             mf.write((json.dumps(line, sort_keys=True) + "\n").encode())
             bar.advance(1)
+            crash_point(NAME, ctx.day)
             if updates % lc.checkpoint_every == 0 and updates < total:
                 mf.flush()
                 os.fsync(mf.fileno())
                 _checkpoint(ckpt, agent, updates, rows, rng, mf.tell())
+                crash_point(NAME, ctx.day)
     from mdarqn_cli.protocol.stages.common import save_agent_state
 
     save_agent_state(agent, work / AGENT_STATE)

@@ -1,0 +1,99 @@
+"""The stage contract of DESIGN.md section 3, on a small stage defined here and run by the real engine."""
+
+from __future__ import annotations
+
+import json
+import types
+
+import pytest
+
+from mdarqn_cli.config import from_dict
+from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.engine import StageMismatch, read_done, run_stage, stage_state
+from mdarqn_cli.protocol.events import read_events
+from mdarqn_cli.protocol.fingerprint import fingerprint
+from mdarqn_cli.protocol.rundir import RunDir
+
+
+def make_stage(name: str, upstream: str | None = None, fail: bool = False):
+    def run(ctx):
+        seen = {"partial_is_work": ctx.work.name == f"{name}.partial", "final_exists": ctx.run.stage_dir(
+            ctx.day, name).exists()}
+        (ctx.work / "out.txt").write_text(f"{name} day {ctx.day} lr {ctx.cfg.learn.lr}")
+        if fail:
+            raise RuntimeError("boom")
+        return seen
+
+    return types.SimpleNamespace(
+        NAME=name, FORMAT=1, run=run,
+        config_slice=lambda cfg, day: {"lr": cfg.learn.lr},
+        inputs=lambda day, cfg: {"up": (day, upstream)} if upstream else {})
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    return RunDir(tmp_path)
+
+
+def test_publish_and_done(run_dir):
+    cfg = from_dict({})
+    mod = make_stage("collect")
+    ran, done = run_stage(run_dir, cfg, mod, 1)
+    assert ran and done["metrics"] == {"partial_is_work": True, "final_exists": False}
+    final = run_dir.stage_dir(1, "collect")
+    assert (final / "out.txt").read_text() == "collect day 1 lr 0.00025"
+    assert not run_dir.partial_dir(1, "collect").exists()
+    # the fingerprint is the hash of (stage, day, format, slice, inputs) as DESIGN says
+    assert done["fingerprint"] == fingerprint("collect", 1, 1, {"lr": 0.00025}, {})
+    assert read_done(final)["outputs"] == {"out.txt": done["outputs"]["out.txt"]}
+    ran, _ = run_stage(run_dir, cfg, mod, 1)
+    assert not ran  # done stays done
+    kinds = [e["event"] for e in read_events(run_dir.root)]
+    assert kinds == ["stage_started", "stage_finished"]
+
+
+def test_mismatch_is_an_error_naming_the_change(run_dir):
+    run_stage(run_dir, from_dict({}), make_stage("collect"), 1)
+    with pytest.raises(StageMismatch, match=r"lr: 0.00025 -> 0.001"):
+        run_stage(run_dir, from_dict({"learn": {"lr": 0.001}}), make_stage("collect"), 1)
+
+
+def test_input_not_done_names_the_command(run_dir):
+    with pytest.raises(UserError, match=r"needs day 2's collect, which is not done: run `mdarqn day run --day 2"):
+        run_stage(run_dir, from_dict({}), make_stage("augment", upstream="collect"), 2)
+
+
+def test_input_fingerprints_chain(run_dir):
+    cfg = from_dict({})
+    _, up = run_stage(run_dir, cfg, make_stage("collect"), 1)
+    _, down = run_stage(run_dir, cfg, make_stage("augment", upstream="collect"), 1)
+    assert down["inputs"] == {"up": up["fingerprint"]}
+
+
+def test_failure_leaves_partial_and_an_event(run_dir):
+    with pytest.raises(RuntimeError):
+        run_stage(run_dir, from_dict({}), make_stage("collect", fail=True), 1)
+    assert stage_state(run_dir, 1, "collect") == "partial"
+    assert not run_dir.stage_dir(1, "collect").exists()
+    assert read_events(run_dir.root)[-1]["event"] == "stage_failed"
+    assert "boom" in read_events(run_dir.root)[-1]["error"]
+    ran, done = run_stage(run_dir, from_dict({}), make_stage("collect"), 1)  # a rerun finishes it
+    assert ran and stage_state(run_dir, 1, "collect") == "done"
+
+
+def test_published_without_done_is_taken_back(run_dir):
+    """A kill between the rename and DONE.json: the stage is not done, and a rerun completes it."""
+    final = run_dir.stage_dir(1, "collect")
+    final.mkdir(parents=True)
+    (final / "stale.txt").write_text("x")
+    assert stage_state(run_dir, 1, "collect") == "partial"
+    ran, done = run_stage(run_dir, from_dict({}), make_stage("collect"), 1)
+    assert ran and json.loads((final / "DONE.json").read_text())["fingerprint"] == done["fingerprint"]
+
+
+def test_paths_cannot_escape(run_dir):
+    assert run_dir.inside("day_01/collect") == run_dir.root / "day_01" / "collect"
+    with pytest.raises(UserError, match="escapes the run directory"):
+        run_dir.inside("../elsewhere")
+    with pytest.raises(UserError):
+        run_dir.inside("/etc/passwd")

@@ -1,0 +1,92 @@
+"""Exact resume (DESIGN.md section 3): a smoke campaign killed by SIGKILL inside a stage and resumed ends
+with artifacts byte-identical to an uninterrupted twin. Real processes, real kills, real stages."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.yaml"
+NOT_DETERMINISTIC = {"campaign.yaml", "events.jsonl", "lock"}  # wall-clock times, pids by design
+
+
+def mdarqn(*args: str, crash_at: str | None = None, check: bool = True) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    env.pop("MDARQN_CRASH_AT", None)
+    if crash_at:
+        env["MDARQN_CRASH_AT"] = crash_at
+    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, env=env,
+                       cwd=ROOT, timeout=600)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def hashes(run: Path) -> dict[str, str]:
+    return {p.relative_to(run).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(run.rglob("*")) if p.is_file() and p.name not in NOT_DETERMINISTIC}
+
+
+@pytest.fixture(scope="module")
+def twin(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("twin") / "smoke"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    mdarqn("campaign", "run", "--run", str(run), "--quiet")
+    return run
+
+
+def killed_then_resumed(tmp_path: Path, crash_at: str, until_day: int | None = None) -> Path:
+    run = tmp_path / "smoke"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    extra = ["--until-day", str(until_day)] if until_day else []
+    r = mdarqn("campaign", "run", "--run", str(run), "--quiet", *extra, crash_at=crash_at, check=False)
+    assert r.returncode == -signal.SIGKILL, (r.returncode, r.stderr[-2000:])
+    stage, day, _ = crash_at.split(":")
+    assert (run / f"day_{int(day):02d}" / f"{stage}.partial").is_dir()  # really killed inside the stage
+    mdarqn("campaign", "resume", "--run", str(run), "--quiet", *extra)
+    return run
+
+
+def test_twin_is_complete(twin):
+    h = hashes(twin)
+    for day in (1, 2, 3):
+        for stage in ("collect", "augment", "learn", "update_target", "evaluate"):
+            assert f"day_{day:02d}/{stage}/DONE.json" in h
+    assert "day_03/collect/interactions.mcap" in h and "testset/testset.mcap" in h
+    assert not any(".partial" in k for k in h)
+
+
+def test_kill_in_day3_learn_after_a_checkpoint(twin, tmp_path):
+    # smoke: 2 passes x 2 minibatches = 4 updates, checkpoint every update; point 3 = just after the
+    # 2nd update's checkpoint was written
+    run = killed_then_resumed(tmp_path, "learn:3:3")
+    assert hashes(run) == hashes(twin)
+
+
+def test_kill_in_day3_learn_between_checkpoints(twin, tmp_path):
+    run = killed_then_resumed(tmp_path, "learn:3:2")  # after update 2, before its checkpoint
+    assert hashes(run) == hashes(twin)
+
+
+def test_kill_during_collect(twin, tmp_path):
+    # smoke: 12 steps in episodes of 4; point 6 = the 1st step of episode 2 was just logged
+    run = killed_then_resumed(tmp_path, "collect:2:6", until_day=2)
+    h, t = hashes(run), hashes(twin)
+    assert h == {k: v for k, v in t.items() if k.startswith(("day_01", "day_02", "testset"))}
+
+
+def test_kill_between_publish_and_done(twin, tmp_path):
+    run = tmp_path / "smoke"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    r = mdarqn("campaign", "run", "--run", str(run), "--quiet", crash_at="augment:1:2", check=False)
+    assert r.returncode == -signal.SIGKILL
+    assert (run / "day_01" / "augment").is_dir() and not (run / "day_01" / "augment" / "DONE.json").exists()
+    mdarqn("campaign", "resume", "--run", str(run), "--quiet", "--until-day", "1")
+    assert hashes(run) == {k: v for k, v in hashes(twin).items() if k.startswith(("day_01", "testset"))}
