@@ -57,4 +57,5 @@ def speed(
         typer.echo(json.dumps(result))
     else:
         typer.echo(f"{result['steps_per_s']:.1f} steps/s ({result['frames_per_s']:.0f} frames/s, "
-                   f"{result['steps']} steps in {result['seconds']:.1f} s)")
+                   f"{result['steps']} steps in {result['seconds']:.1f} s; "
+                   f"{result['steps_per_cpu_s']:.1f} steps per CPU second)")

@@ -27,7 +27,7 @@ class SimConfig:
     #: Camera frames per second; 8 frames per decision (paper IV: 8 most recent frames).
     frame_rate: float = 10.0
     #: Expected arrivals per decision while fewer than max_people are present.
-    arrival_rate: float = 0.16
+    arrival_rate: float = 0.1
     #: Shares of the behaviours a new arrival starts with: passing, approaching, photo, group.
     arrival_mix: tuple[float, float, float, float] = (0.5, 0.3, 0.1, 0.1)
 

@@ -305,18 +305,14 @@ class Crowd:
         self.time += dt
         present = self.active()
         x0, x1, y0, y1 = self.layout.bounds
-        for p in present:
+        pushes = self._pushes(present)
+        for k, p in enumerate(present):
             if p.behaviour in WALKING:
                 to_goal = p.goal - p.pos
                 dist = float(np.hypot(*to_goal))
                 want = p.speed * (min(1.0, dist / 0.6) if p.behaviour == APPROACHING else 1.0)
                 desired = to_goal / max(dist, 1e-6) * want
-                force = (desired - p.vel) / cfg.sf_tau
-                for q in present:
-                    if q is not p:
-                        force += self._repulse(p.pos - q.pos, 0.55)
-                force += self._repulse(p.pos, 0.6)
-                force += self._obstacles(p.pos)
+                force = (desired - p.vel) / cfg.sf_tau + pushes[k]
                 p.vel = p.vel + force * dt
                 sp = float(np.hypot(*p.vel))
                 if sp > 1.3 * p.speed:
@@ -336,21 +332,25 @@ class Crowd:
                 self._turn(p, math.atan2(*(p.face_point - p.pos)[::-1]), 3.0 * dt)
             self._pose(p, dt)
 
-    def _repulse(self, d: np.ndarray, radius: float) -> np.ndarray:
-        dist = float(np.hypot(*d))
-        if dist > 2.5 or dist < 1e-6:
-            return np.zeros(2)
-        return self.cfg.sf_strength * math.exp((radius - dist) / self.cfg.sf_range) * d / dist
+    def _pushes(self, present: list[Person]) -> np.ndarray:
+        """Social-force repulsion on each person (n x 2), from positions at the start of the frame:
+        A exp((r - d) / B) along the away direction, from other people (r = 0.55 m), the robot at the
+        origin (r = 0.6 m) and the nearest point of each piece of furniture (r = 0.3 m)."""
+        a, b_range = self.cfg.sf_strength, self.cfg.sf_range
+        pos = np.array([p.pos for p in present]).reshape(-1, 2)
 
-    def _obstacles(self, pos: np.ndarray) -> np.ndarray:
-        if not len(self._boxes):
-            return np.zeros(2)
-        b = self._boxes
-        near = np.stack([np.clip(pos[0], b[:, 0], b[:, 1]), np.clip(pos[1], b[:, 2], b[:, 3])], axis=1)
-        d = pos - near
-        dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-3)
-        mag = self.cfg.sf_strength * np.exp((0.3 - dist) / self.cfg.sf_range) * (dist < 2.0)
-        return (d / dist[:, None] * mag[:, None]).sum(axis=0)
+        def push(d: np.ndarray, radius: float, cutoff: float) -> np.ndarray:
+            dist = np.hypot(d[..., 0], d[..., 1])
+            mag = np.where((dist > 1e-6) & (dist < cutoff), a * np.exp((radius - dist) / b_range), 0.0)
+            return d / np.maximum(dist, 1e-6)[..., None] * mag[..., None]
+
+        total = push(pos[:, None, :] - pos[None, :, :], 0.55, 2.5).sum(axis=1) + push(pos, 0.6, 2.5)
+        if len(self._boxes):
+            bx = self._boxes
+            near = np.stack([np.clip(pos[:, :1], bx[None, :, 0], bx[None, :, 1]),
+                             np.clip(pos[:, 1:], bx[None, :, 2], bx[None, :, 3])], axis=-1)
+            total += push(pos[:, None, :] - near, 0.3, 2.0).sum(axis=1)
+        return total
 
     @staticmethod
     def _turn(p: Person, target: float, max_step: float) -> None:
@@ -366,7 +366,7 @@ class Crowd:
             target[[6, 7]] = -0.45 * s, 0.45 * s
             target[[2, 5]] = 0.3
         elif p.behaviour == PHOTO:
-            target[:6] = (1.35, -0.3, 1.75, 1.35, -0.3, 1.75)
+            target[:6] = (1.1, -0.6, 1.6, 1.1, -0.6, 1.6)
         elif p.behaviour == GROUP:
             target[0], target[2] = 0.35, 0.8 + 0.4 * math.sin(2.5 * t + p.slot)
         if p.behaviour == ENGAGED:

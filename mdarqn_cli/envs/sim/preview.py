@@ -80,7 +80,10 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
 
 
 def speed(steps: int, seed: int = 0, config: SimConfig | None = None) -> dict:
-    """Steps per second of one process with rendering (the cyclic policy, scenes redrawn as they end)."""
+    """Steps per second of one process with rendering (the cyclic policy, scenes redrawn as they end).
+
+    Wall-clock rate and the process's CPU time (all its threads, the software renderer's included):
+    on a shared machine the second says what the code costs, the first what it got."""
     from mdarqn_cli.envs.sim.env import SocialInteractionEnv
 
     if steps < 1:
@@ -88,12 +91,12 @@ def speed(steps: int, seed: int = 0, config: SimConfig | None = None) -> dict:
     env = SocialInteractionEnv(config)
     try:
         env.reset(seed=seed)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for t in range(steps):
             if env.step(t % 4)[3]:
                 env.reset()
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         env.close()
     return {"steps": steps, "seconds": wall, "steps_per_s": steps / wall,
-            "frames_per_s": steps * FRAMES / wall}
+            "frames_per_s": steps * FRAMES / wall, "cpu_seconds": cpu, "steps_per_cpu_s": steps / cpu}

@@ -1,0 +1,46 @@
+"""Calibration of the simulated world against the real robot's campaign (issue 3; FACTS.md)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from mdarqn_cli.envs.sim.calibrate import POLICIES, PolicyResult, calibrate, handshake_ratio, held_out_seeds
+
+
+def test_fixed_policies_land_in_their_bands():
+    # Days 1-2 of the real campaign cycled wait/look/wave/handshake and got 0.17 and 0.24 (FACTS.md).
+    results = {r.policy: r for r in calibrate(1600, seed=0, n_seeds=8)}
+    cyclic, oracle, always = results["cyclic"], results["oracle"], results["always_handshake"]
+    assert cyclic.attempts == 400  # every fourth of 1600 decisions
+    assert 0.15 <= cyclic.ratio <= 0.30
+    assert oracle.attempts >= 30 and oracle.ratio >= 0.8
+    assert always.attempts == 1600 and always.ratio < oracle.ratio / 4
+
+
+def test_ratio_is_successes_over_attempts():
+    assert PolicyResult("x", 10, 4, 1).ratio == 0.25
+    assert PolicyResult("x", 10, 0, 0).ratio == 0.0
+
+
+def test_held_out_seeds_are_distinct_per_run_and_unknown_policies_are_refused():
+    a, b = held_out_seeds(8, 0), held_out_seeds(8, 1)
+    assert len(set(a)) == 8 and not set(a) & set(b)
+    with pytest.raises(ValueError, match="unknown policy"):
+        handshake_ratio("random", 4, [1])
+
+
+def test_calibrate_command_prints_json_for_the_three_policies():
+    from mdarqn_cli.cli.env import app
+
+    result = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--json", "--seed", "2"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert set(data) == set(POLICIES)
+    for row in data.values():
+        assert row["steps"] == 40
+        assert row["ratio"] == (row["successes"] / row["attempts"] if row["attempts"] else 0.0)
+    # 40 decisions over the 8 held-out worlds: 5 each, the cycle restarting in each, one handshake each.
+    assert data["cyclic"]["attempts"] == 8 and data["always_handshake"]["attempts"] == 40
