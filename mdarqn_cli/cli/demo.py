@@ -1,0 +1,57 @@
+"""`mdarqn demo`: a fresh scaled-down 14-day campaign in the simulated world, its report and summary."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import typer
+
+from mdarqn_cli.cli.common import RichProgress
+
+
+def register(app: typer.Typer) -> None:
+    app.command("demo")(demo)
+
+
+def demo(config: Path = typer.Option(Path("experiments/quick.yaml"), "--config", "-c",
+                                     help="The campaign to run (default: the quick 14-day campaign)."),
+         out: Path = typer.Option(None, "--out", help="Run directory (default: runs/demo-<time>)."),
+         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars.")) -> None:
+    """Create and run a fresh campaign end to end, write its report and print a Table I-style summary."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.campaign import Campaign
+    from mdarqn_cli.report import report
+
+    cfg = resolve(config)
+    run = out or Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")
+    c = Campaign.new(run, cfg)
+    c.progress, c.quiet = RichProgress(quiet), quiet
+    typer.echo(f"demo campaign {c.run.root} ({cfg.days} days, {config})")
+    t0 = time.monotonic()
+    c.resume()
+    page = report(c.run.root)
+    typer.echo(summary(c))
+    typer.echo(f"\n{cfg.days} days in {time.monotonic() - t0:.0f} s. Artifacts: {c.run.root}\n"
+               f"Report: {page}\nStatus: mdarqn campaign status --run {c.run.root}")
+
+
+def summary(c) -> str:
+    """Per day: collection, then Table I figures of the fused greedy policy and the live handshake ratio."""
+    lines = ["day  steps  hs ok/fail  accuracy   TPR    FPR   hs ratio (live)"]
+    for d in range(1, c.cfg.days + 1):
+        ev = c.run.stage_dir(d, "evaluate") / "metrics.json"
+        col = c.run.stage_dir(d, "collect") / "summary.json"
+        if not ev.exists() or not col.exists():
+            continue
+        m, s = json.loads(ev.read_text()), json.loads(col.read_text())
+        f, lv = m["test"]["fused"], m["live"]
+        lines.append(f"{d:3d}  {s['steps']:5d}  {s['handshake_success']:4d}/{s['handshake_failure']:<5d} "
+                     f"{_f(f['accuracy'])}  {_f(f['tpr'])}  {_f(f['fpr'])}  {_f(lv['handshake_ratio'])} "
+                     f"({lv['handshake_success']}/{lv['handshake_attempts']})")
+    return "\n".join(lines)
+
+
+def _f(v: float | None) -> str:
+    return "   n/a" if v is None else f"{v:6.3f}"
