@@ -264,6 +264,16 @@ def test_fresh_campaign_with_nothing_done_reports(tmp_path):
     assert "No evaluate stage done yet." in page.read_text()
 
 
+def test_out_inside_a_campaigns_stage_folders_is_refused(tmp_path):
+    root = make_campaign(tmp_path / "c", days=1)
+    full_day(root, 1, 0.5, overlays=[panel(0, 1, 1, [1], True)])
+    for bad in (root, root / "day_01" / "evaluate"):
+        with pytest.raises(UserError):
+            report(root, out=bad)
+    assert (root / "day_01" / "evaluate" / "attention" / "test_0000.png").is_file()
+    assert report(root, out=root / "report").is_file()
+
+
 def test_single_stream_mdqn_campaign(tmp_path):
     root = make_campaign(tmp_path / "c", days=1, model="mdqn", streams=("depth",))
     full_day(root, 1, 0.5, streams=("depth",), overlays=[panel(0, 1, 1, [1], True)])

@@ -47,6 +47,18 @@ def report(path: str | Path, out: str | Path | None = None) -> Path:
     raise UserError(f"{path}: neither a campaign (no campaign.yaml) nor a sweep (no subfolder holds one)")
 
 
+def _out_dir(root: Path, out: str | Path | None, campaigns: list[Path]) -> Path:
+    """Where the page goes; never the run directory itself nor a folder a campaign's stages own."""
+    target = Path(out).resolve() if out is not None else root / REPORT_DIR
+    for c in campaigns:
+        c = c.resolve()
+        inside = target == c or c in target.parents
+        if inside and not (target == c / REPORT_DIR or c / REPORT_DIR in target.parents):
+            raise UserError(f"--out {out}: inside the campaign {c}, whose stages own it; write the report "
+                            f"to {c / REPORT_DIR} (the default) or outside the campaign")
+    return target
+
+
 def _summary(run: RunData) -> str:
     pen = run.failure_penalty
     return (f"model {run.model}, attention {'on' if run.attention else 'off'}, augmentation "
@@ -140,7 +152,7 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
 def report_campaign(path: str | Path, out: str | Path | None = None) -> Path:
     """The report of one campaign; works on one in progress (pending days show as pending)."""
     run = read_run(path)
-    out_dir = Path(out) if out is not None else run.root / REPORT_DIR
+    out_dir = _out_dir(run.root, out, [run.root])
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = [_summary(run), f"{run.days_done()} of {len(run.days)} days done · run directory {run.root}"]
     return write_page(out_dir, f"MDARQN campaign {run.name}", meta, campaign_sections(run, out_dir))
@@ -153,7 +165,7 @@ def report_sweep(path: str | Path, out: str | Path | None = None) -> Path:
     if not dirs:
         raise UserError(f"{path}: not a sweep (no subfolder holds a campaign.yaml)")
     members = [read_run(d) for d in dirs]
-    out_dir = Path(out) if out is not None else root / REPORT_DIR
+    out_dir = _out_dir(root, out, dirs)
     out_dir.mkdir(parents=True, exist_ok=True)
     secs = []
     t1 = table1(members)
