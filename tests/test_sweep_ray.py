@@ -50,3 +50,12 @@ def test_ray_retries_a_member_whose_worker_is_killed(tmp_path, monkeypatch):
     pids = [e["pid"] for e in sweep_ev if e["event"] == "member_attempt"]
     assert len(pids) == 2 and pids[0] != pids[1]  # the retry ran in a fresh worker process
     assert not (out / "mdarqn").exists()  # --member ran only the member asked for
+
+
+def test_unreachable_address_is_one_user_error_and_writes_nothing(tmp_path):
+    from mdarqn_cli.errors import UserError
+
+    spec = load_spec(SMOKE, tmp_path / "out")
+    with pytest.raises(UserError, match=r"--address 127.0.0.1:1: no Ray cluster answers there"):
+        run_sweep(spec, backend="ray", address="127.0.0.1:1")
+    assert not (tmp_path / "out").exists()

@@ -82,6 +82,10 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
     retries = spec.retries if retries is None else retries
     if retries < 0:
         raise UserError(f"--retries {retries}: expected >= 0")
+    if backend == "ray":
+        from mdarqn_cli.sweep.ray_backend import preflight
+
+        preflight(address)
     spec.out.mkdir(parents=True, exist_ok=True)
     (spec.out / "logs").mkdir(exist_ok=True)
     lock = CampaignLock(spec.out)

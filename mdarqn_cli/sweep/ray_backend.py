@@ -10,6 +10,7 @@ so no GL context or memory outlives a member.
 
 from __future__ import annotations
 
+import socket
 from collections.abc import Callable
 from typing import Any
 
@@ -25,6 +26,28 @@ def _import_ray():
     return ray
 
 
+def check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast with one line when `--address host:port` does not answer (Ray itself waits minutes)."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise UserError(f"--address {address}: expected HOST:PORT (or ray://HOST:PORT, or auto)")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise UserError(f"--address {address}: no Ray cluster answers there ({e.strerror or e})") from None
+
+
+def preflight(address: str | None):
+    """Ray, importable, and the cluster at `address` reachable: checked before the sweep writes anything."""
+    ray = _import_ray()
+    if address and not ray.is_initialized():
+        check_reachable(address)
+    return ray
+
+
 def run_ray(jobs: list[dict[str, Any]], *, retries: int, resources: Callable[[dict[str, Any]], tuple[float, float]],
             address: str | None = None,
             on_result: Callable[[dict[str, Any], int], None] | None = None) -> dict[str, dict[str, Any]]:
@@ -33,7 +56,7 @@ def run_ray(jobs: list[dict[str, Any]], *, retries: int, resources: Callable[[di
     `resources(job)` gives (num_cpus, num_gpus) for a job. Returns the last result per member name; the
     attempt count is filled in by the caller (from the member's own attempt records).
     """
-    ray = _import_ray()
+    ray = preflight(address)
     started_here = False
     if not ray.is_initialized():
         try:
