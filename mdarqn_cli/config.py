@@ -359,19 +359,24 @@ class Ablation:
     precision: str | None = None
 
 
-def resolve(config_path: str | Path | None = None, overrides: list[str] | None = None,
-            ablation: Ablation | None = None) -> CampaignConfig:
-    """YAML file (or the defaults), then `--set` overrides, then the ablation flags; validated."""
-    data = read_yaml(config_path) if config_path else {}
-    for text in overrides or []:
-        set_dotted(data, *parse_override(text))
-    a = ablation or Ablation()
+def apply_ablation(data: dict[str, Any], a: Ablation) -> dict[str, Any]:
+    """Set the keys the ablation flags name (flags win over the file and --set)."""
     flags = {"augment.enabled": a.augment, "agent.attention": a.attention, "agent.model": a.model,
              "agent.streams": a.streams, "reward.failure_penalty": a.penalty, "env.kind": a.env,
              "env.logs": a.logs, "seed": a.seed, "device": a.device, "precision": a.precision}
     for key, value in flags.items():
         if value is not None:
             set_dotted(data, key, value)
+    return data
+
+
+def resolve(config_path: str | Path | None = None, overrides: list[str] | None = None,
+            ablation: Ablation | None = None) -> CampaignConfig:
+    """YAML file (or the defaults), then `--set` overrides, then the ablation flags; validated."""
+    data = read_yaml(config_path) if config_path else {}
+    for text in overrides or []:
+        set_dotted(data, *parse_override(text))
+    apply_ablation(data, ablation or Ablation())
     return from_dict(data)
 
 

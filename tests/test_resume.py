@@ -90,3 +90,33 @@ def test_kill_between_publish_and_done(twin, tmp_path):
     assert (run / "day_01" / "augment").is_dir() and not (run / "day_01" / "augment" / "DONE.json").exists()
     mdarqn("campaign", "resume", "--run", str(run), "--quiet", "--until-day", "1")
     assert hashes(run) == {k: v for k, v in hashes(twin).items() if k.startswith(("day_01", "testset"))}
+
+
+def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
+    """A fork without overrides recomputes day 3 from the shared days 1-2: the same bytes as the parent's."""
+    fork = tmp_path / "fork"
+    mdarqn("campaign", "fork", str(twin), str(fork), "--from-day", "3")
+    assert (fork / "day_01" / "learn").is_symlink() and (fork / "testset").is_symlink()
+    assert not (fork / "day_03").exists()
+    mdarqn("campaign", "run", "--run", str(fork), "--quiet")
+    t, f = hashes(twin), hashes(fork)
+    assert {k: v for k, v in f.items() if k.startswith("day_03")} == \
+        {k: v for k, v in t.items() if k.startswith("day_03")}
+    # honest chain: the fork's day-3 learn names the parent's day-2 update_target as its input
+    import json
+    learn = json.loads((fork / "day_03" / "learn" / "DONE.json").read_text())
+    parent_ut = json.loads((twin / "day_02" / "update_target" / "DONE.json").read_text())
+    assert learn["inputs"]["update_target"] == parent_ut["fingerprint"]
+    r = mdarqn("day", "run", "--day", "2", "--run", str(fork), "--force", "--yes", check=False)
+    assert r.returncode == 2 and "shared with the parent" in r.stderr
+
+
+def test_fork_with_an_override_differs_from_its_day(twin, tmp_path):
+    fork = tmp_path / "fork"
+    mdarqn("campaign", "fork", str(twin), str(fork), "--from-day", "3", "--set", "learn.lr=0.01")
+    mdarqn("stage", "run", "collect", "--day", "3", "--run", str(fork), "--quiet")
+    # collect of day 3 acts with the parent's day-2 network: unchanged by a learning-rate override
+    assert hashes(fork)["day_03/collect/interactions.mcap"] == hashes(twin)["day_03/collect/interactions.mcap"]
+    mdarqn("stage", "run", "augment", "--day", "3", "--run", str(fork), "--quiet")
+    mdarqn("stage", "run", "learn", "--day", "3", "--run", str(fork), "--quiet")
+    assert hashes(fork)["day_03/learn/state.safetensors"] != hashes(twin)["day_03/learn/state.safetensors"]

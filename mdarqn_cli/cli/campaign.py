@@ -123,3 +123,21 @@ def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", hel
 
 def _fmt(v: float | None) -> str:
     return "" if v is None else f"{v:.3f}"
+
+
+@app.command("fork")
+def fork(
+    parent: str = typer.Argument(..., help="The campaign to branch from (its days before --from-day must be done)."),
+    new_name: str = typer.Argument(..., metavar="NEW", help="Name (under runs/) or directory of the new campaign."),
+    from_day: int = typer.Option(..., "--from-day", help="First day that differs; days before it are shared."),
+    set_: list[str] = typer.Option([], "--set", help="Override a key from that day on: --set learn.lr=0.0001."),
+    augment: bool = typer.Option(None, "--augment/--no-augment", help="Ablate augmentation from that day on."),
+    penalty: float = typer.Option(None, "--penalty", help="Failure penalty from that day on."),
+) -> None:
+    """Branch a campaign: share days 1..N-1 of PARENT (referenced, not copied), differ from day N on."""
+    from mdarqn_cli.config import Ablation
+
+    c = Campaign.fork(find_run(parent).root, from_day, campaign_path(new_name), set_,
+                      Ablation(augment=augment, penalty=penalty))
+    typer.echo(f"forked {c.run.root} from {parent} at day {from_day} (days 1..{from_day - 1} shared)\n"
+               f"next: mdarqn campaign run --run {c.run.root}")

@@ -29,6 +29,21 @@ from mdarqn_cli.protocol.rundir import STAGES, RunDir
 from mdarqn_cli.protocol.stages import stage_module
 
 
+def _relpath(target: Path, start: Path) -> str:
+    import os
+
+    return os.path.relpath(target, start)
+
+
+def _verify_fork(run: RunDir, fork: dict[str, Any]) -> None:
+    """The parent's shared stages must still be the ones the fork was made from."""
+    for rel, fp in fork.get("shared", {}).items():
+        done = read_done(run.root / rel)
+        if done is None or done["fingerprint"] != fp:
+            raise UserError(f"{run.root}: shared stage {rel} of the parent {fork['parent']} changed or vanished "
+                            f"since the fork; this fork's later days no longer follow from it")
+
+
 def _git_commit() -> str | None:
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
@@ -51,7 +66,7 @@ class Campaign:
 
     # ------------------------------------------------------------------ creating and opening
     @classmethod
-    def new(cls, path: str | Path, cfg: CampaignConfig) -> Campaign:
+    def new(cls, path: str | Path, cfg: CampaignConfig, *, fork: dict[str, Any] | None = None) -> Campaign:
         """Freeze `cfg` into a new run directory (refuses one that already holds a campaign)."""
         run = RunDir(path)
         if run.exists():
@@ -63,6 +78,8 @@ class Campaign:
         frozen = {"mdarqn_version": __version__, "git_commit": _git_commit(),
                   "code_fingerprint": code_fingerprint(),
                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "config": cfg.to_dict()}
+        if fork is not None:
+            frozen["fork"] = fork
         write_text(run.campaign_file, yaml.safe_dump(frozen, sort_keys=True))
         append_event(run.root, "campaign_created", config=cfg.to_dict())
         return cls(run=run, cfg=cfg, frozen=frozen)
@@ -86,6 +103,8 @@ class Campaign:
             diff = describe_difference(frozen["config"], cfg.to_dict())
             raise UserError(f"{run.campaign_file}: config schema changed since the campaign was frozen "
                             f"({'; '.join(diff[:3])})")
+        if frozen.get("fork"):
+            _verify_fork(run, frozen["fork"])
         if check_code and frozen.get("code_fingerprint") != code_fingerprint():
             if accept_code_change:
                 append_event(run.root, "code_change_accepted", frozen=frozen.get("code_fingerprint"),
@@ -97,6 +116,52 @@ class Campaign:
                             f"{code_fingerprint()[:12]}; results may not reproduce. Run it with the code it was "
                             f"frozen with, or pass --accept-code-change to go on anyway (recorded in events.jsonl)")
         return cls(run=run, cfg=cfg, frozen=frozen)
+
+    @classmethod
+    def fork(cls, parent: str | Path, from_day: int, path: str | Path, overrides: list[str] | None = None,
+             ablation: Any = None) -> Campaign:
+        """A new campaign sharing days 1..from_day-1 of `parent` (referenced by relative symlinks, never
+        copied) and differing from `from_day` on by `overrides`.
+
+        Honest fingerprints: the shared stages keep the parent's DONE records, so the fork's later stages
+        chain to them; the fork freezes a snapshot of those fingerprints and refuses to open if the parent's
+        shared days ever change (a forced rerun of the parent).
+        """
+        from mdarqn_cli.config import Ablation, apply_ablation, parse_override, set_dotted
+
+        src = cls.open(parent, check_code=False)
+        if not 2 <= from_day <= src.cfg.days:
+            raise UserError(f"--from-day {from_day}: expected 2..{src.cfg.days} (day 1 shares nothing: "
+                            f"use `campaign new`)")
+        missing = [d for d in range(1, from_day) if not src.day_done(d)]
+        if missing:
+            raise UserError(f"{src.run.root}: days {missing} are not done; a fork shares only finished days")
+        data = src.cfg.to_dict()
+        for text in overrides or []:
+            set_dotted(data, *parse_override(text))
+        cfg = from_dict(apply_ablation(data, ablation or Ablation()))
+        if cfg.days < from_day:
+            raise UserError(f"the fork has {cfg.days} days; --from-day {from_day} leaves it nothing to run")
+        shared = {}
+        for d in range(1, from_day):
+            for s in STAGES:
+                shared[f"day_{d:02d}/{s}"] = read_done(src.run.stage_dir(d, s))["fingerprint"]
+        testset_mod = stage_module("testset")
+        share_testset = (stage_state(src.run, 0, "testset") == "done"
+                         and testset_mod.config_slice(src.cfg, 0) == testset_mod.config_slice(cfg, 0))
+        if share_testset:
+            shared["testset"] = read_done(src.run.stage_dir(0, "testset"))["fingerprint"]
+        new_root = RunDir(path).root
+        record = {"parent": str(src.run.root), "from_day": from_day, "shared": shared,
+                  "overrides": list(overrides or [])}
+        c = cls.new(new_root, cfg, fork=record)
+        for rel in shared:
+            link = c.run.root / rel
+            link.parent.mkdir(parents=True, exist_ok=True)
+            target = src.run.root / rel
+            link.symlink_to(Path(_relpath(target, link.parent)), target_is_directory=True)
+        append_event(c.run.root, "campaign_forked", parent=str(src.run.root), from_day=from_day)
+        return c
 
     # ------------------------------------------------------------------ locking
     @contextmanager
@@ -146,6 +211,10 @@ class Campaign:
 
     def discard_from(self, day: int) -> list[int]:
         """Delete the artifacts of `day` and every later day (a forced re-run)."""
+        fork = self.frozen.get("fork")
+        if fork and day < fork["from_day"]:
+            raise UserError(f"day {day} is shared with the parent campaign {fork['parent']}; a fork can only "
+                            f"rerun days {fork['from_day']}..{self.cfg.days}")
         gone = []
         with self.locked():
             for d in range(day, self.cfg.days + 1):
