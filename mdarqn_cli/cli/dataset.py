@@ -29,7 +29,11 @@ def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
     if as_json:
         typer.echo(json.dumps(s, indent=2, sort_keys=True))
         return
-    state = "complete" if s["complete"] else f"incomplete (lost chunks: {s['lost_chunks']}; use `dataset recover`)"
+    if s["complete"]:
+        state = "complete"
+    else:
+        why = f"{s['lost_chunks']} damaged chunk(s)" if s["lost_chunks"] else "cut short, no footer"
+        state = f"incomplete ({why}; `mdarqn dataset recover` writes an indexed copy)"
     typer.echo(f"{log}: {s['steps']} steps over {len(s['days'])} day(s) {s['days']}, {state}")
     typer.echo("actions: " + ", ".join(f"{n} {a}" for a, n in zip(ACTIONS, s["actions"], strict=True)))
     typer.echo(f"handshakes: {s['handshake_successes']} successful, {s['handshake_failures']} failed; "

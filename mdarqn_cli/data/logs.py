@@ -419,6 +419,7 @@ class _Scan:
         if self._f.read(8) != _MAGIC:
             raise DataError(f"{path}: not an MCAP file (bad magic)")
         self._cache: OrderedDict[int, bytes] = OrderedDict()
+        self._crc_checked: set[int] = set()
         if not verify and self._read_summary(size):
             self.complete = True
             self.verified = False
@@ -657,8 +658,10 @@ class _Scan:
             raw = self._decompress(self._f.read(clen), comp, usize)
         except Exception:
             raw = b""
-        if len(raw) != usize or (not self.verified and not self._crc_ok(off, comp, raw)):
+        if len(raw) != usize or (not self.verified and i not in self._crc_checked
+                                 and not self._crc_ok(off, comp, raw)):
             raise DataError(f"{self.path}: chunk at byte {off} is damaged (run `mdarqn dataset recover`)")
+        self._crc_checked.add(i)
         self._cache[i] = raw
         if len(self._cache) > 6:  # a step spans about 3 chunks: keep two steps' worth
             self._cache.popitem(last=False)

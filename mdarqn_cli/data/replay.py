@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mdarqn_cli.constants import MODALITIES
-from mdarqn_cli.data.augment import AugmentationPlan, crop_batch
+from mdarqn_cli.constants import CROP, MODALITIES
+from mdarqn_cli.data.augment import AugmentationPlan, apply_crop
 from mdarqn_cli.data.logs import InteractionLogReader
 from mdarqn_cli.errors import DataError
 
@@ -131,13 +131,18 @@ class ReplayMemory:
         recs = [self._records[k][i] for k, i in zip(logs, steps, strict=True)]
         out: dict[str, np.ndarray] = {"a": np.array([r["action"] for r in recs], np.int64),
                                       "r": np.array([r["reward"] for r in recs], np.float32)}
+        x0, y0, mirror = info["x0"], info["y0"], info["mirror"]
         for m in modalities:
             if m not in MODALITIES:
                 raise ValueError(f"unknown modality {m!r}")
-            s = np.stack([self._frames(int(k), int(i), m) for k, i in zip(logs, steps, strict=True)])
-            s2 = np.stack([self._frames(int(k), int(i) + 1, m) for k, i in zip(logs, steps, strict=True)])
-            out[f"s_{m}"] = crop_batch(s, info["x0"], info["y0"], info["mirror"])
-            out[f"s_next_{m}"] = crop_batch(s2, info["x0"], info["y0"], info["mirror"])
+            for key, shift in ((f"s_{m}", 0), (f"s_next_{m}", 1)):
+                out[key] = batch = None
+                for b, (k, i) in enumerate(zip(logs, steps, strict=True)):
+                    frames = self._frames(int(k), int(i) + shift, m)
+                    if batch is None:  # each crop is cut straight from the cached frames (as crop_batch does)
+                        batch = np.empty((len(steps), *frames.shape[:-2], CROP, CROP), frames.dtype)
+                    batch[b] = apply_crop(frames, int(x0[b]), int(y0[b]), bool(mirror[b]))
+                out[key] = batch
         return out
 
     def close(self) -> None:
