@@ -5,7 +5,18 @@ frames); those frames, grey uint8 and depth uint16 millimetres, are the next sta
 describes the state in the returned observation, i.e. the next decision: its oracle, the counterfactual
 reward of each action (outcomes are pre-drawn), the robot pose, stimuli for non-greedy steering
 (paper V-B) and the scene. After `scene_steps` decisions the scene is redrawn: the step returns
-truncated=True and the caller resets.
+truncated=True and the caller resets (stepping on keeps the same scene and keeps saying truncated).
+
+info keys:
+- "oracle": {"acceptable": sorted actions, "best": action}, from the hidden state (task.oracle);
+- "rewards": the reward each of the 4 actions would get now; step(a) returns rewards[a] exactly;
+- "robot_pose": {"yaw", "pitch"} absolute joint angles in radians (yaw > 0 left, pitch > 0 up);
+- "stimuli": {"movement": [x, y] pixel centroid of what moved between the first and last frame
+  (x right, y down, 320x240) or None, "sound": {"direction": radians relative to the body's heading,
+  > 0 left} or None}: what non-greedy steering turns toward;
+- "scene": {"layout", "people" (present now), "episode" (scenes since the last seeded reset)};
+- "handshake_p": the success probability behind rewards[3] (for analysis; the agent never sees it);
+- after step(): "outcome": {"action", "handshake": "success" | "failure" | None}.
 """
 
 from __future__ import annotations

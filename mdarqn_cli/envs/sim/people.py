@@ -122,14 +122,19 @@ class Crowd:
         """A point r_min..r_max from the robot within half_angle of yaw, clear of furniture and people."""
         x0, x1, y0, y1 = self.layout.bounds
         pt = np.array([r_min, 0.0])
+        best, best_room = pt, -1.0
         for _ in range(30):
             r, a = rng.uniform(r_min, r_max), yaw + rng.uniform(-half_angle, half_angle)
             pt = np.array([r * math.cos(a), r * math.sin(a)])
             inside = x0 + 0.4 < pt[0] < x1 - 0.4 and y0 + 0.4 < pt[1] < y1 - 0.4
             taken = [q.pos for q in self.active()] + [q.goal for q in self.active() if q.behaviour == APPROACHING]
-            if inside and self._clearance(pt) > 0.45 and all(np.hypot(*(pt - q)) > 0.7 for q in taken):
+            room = min([self._clearance(pt) + 0.25] + [float(np.hypot(*(pt - q))) for q in taken])
+            if inside and room > 0.7:
                 return pt
-        return pt
+            if inside and room > best_room:
+                best, best_room = pt, room
+        # A crowded or narrow place: the roomiest point tried, kept inside the walls.
+        return np.array([min(max(best[0], x0 + 0.4), x1 - 0.4), min(max(best[1], y0 + 0.4), y1 - 0.4)])
 
     def _clearance(self, pt: np.ndarray) -> float:
         if not len(self._boxes):
