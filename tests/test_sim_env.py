@@ -227,3 +227,56 @@ def test_preview_command_writes_a_contact_sheet(tmp_path):
     with Image.open(png) as im:
         assert im.format == "PNG"
         assert im.size == (6 * WIDTH // 2, 2 * (HEIGHT // 2 + 16))
+
+
+def test_rendering_does_not_change_the_world():
+    actions = [1, 2, 3, 0, 2, 3, 3, 1]
+    with_frames = SocialInteractionEnv()
+    without = SocialInteractionEnv(render=False)
+    try:
+        a, b = _run(with_frames, 31, actions), _run(without, 31, actions)
+    finally:
+        with_frames.close()
+        without.close()
+    assert a[1] == b[1]
+    strip = lambda infos: [{k: v for k, v in i.items() if k != "stimuli"} for i in infos]  # noqa: E731
+    assert strip(a[2]) == strip(b[2])
+
+
+def _person(crowd, slot: int, behaviour: str, pos, heading: float, engagement: float):
+    p = crowd.people[slot]
+    p.active, p.behaviour, p.shook, p.dressed = True, behaviour, False, False
+    p.pos, p.vel, p.heading, p.engagement = np.array(pos, float), np.zeros(2), heading, engagement
+    p.face_point, p.timer, p.goal = np.zeros(2), 10, np.array(pos, float)
+    return p
+
+
+def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
+    from mdarqn_cli.constants import WAVE
+    from mdarqn_cli.envs.sim import task
+    from mdarqn_cli.envs.sim.people import LEAVING, PHOTO, Crowd
+    from mdarqn_cli.envs.sim.scene import draw_layout
+
+    cfg = SimConfig()
+    crowd = Crowd(cfg)
+    rng = np.random.default_rng(0)
+    crowd.reset(draw_layout("cafeteria", rng), rng)
+    for p in crowd.people:
+        p.active = False
+    facing = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.1)  # 2 m ahead, facing the robot
+    away = _person(crowd, 1, ENGAGED, (2.0, 1.0), 0.0, 0.1)  # facing away: does not see the robot
+    photo = _person(crowd, 2, PHOTO, (3.0, -1.0), math.atan2(1.0, -3.0), 0.3)
+    crowd.react(WAVE, 0.0, None, False, rng)
+    # proximity at 2 m: 1.2 - 2/5 = 0.8
+    assert facing.engagement == pytest.approx(0.1 + cfg.wave_gain * 0.8)
+    assert away.engagement == pytest.approx(0.1)
+    assert photo.behaviour == LEAVING and photo.engagement == 0.0
+
+    # p = p_max * sigmoid(0) * closeness 1 * facing 1 at e = e_mid, within reach_ok, facing the robot.
+    near = _person(crowd, 3, ENGAGED, (1.0, 0.0), math.pi, cfg.hs_e_mid)
+    assert task.success_probability(cfg, near) == pytest.approx(cfg.hs_p_max * 0.5)
+    near.shook = True
+    assert task.success_probability(cfg, near) == pytest.approx(cfg.hs_p_max * 0.5 * cfg.hs_already_shook)
+    near.shook, near.heading = False, 0.0  # turned away: no handshake
+    assert task.success_probability(cfg, near) == 0.0
+    assert task.success_probability(cfg, None) == 0.0
