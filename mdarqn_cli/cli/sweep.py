@@ -68,11 +68,12 @@ def _summary(result: SweepResult) -> None:
     from rich.table import Table
 
     t = Table(title=f"sweep {result.spec.name}: {result.spec.out}")
-    for col in ("member", "status", "attempts", "days", "seconds", "error"):
-        t.add_column(col, justify="right" if col in ("attempts", "days", "seconds") else "left")
+    for col in ("member", "status", "attempts", "days", "seconds", "peak MiB", "error"):
+        t.add_column(col, justify="left" if col in ("member", "status", "error") else "right")
     for r in result.rows:
         t.add_row(r["name"], r["status"] if r["status"] == "done" else "FAILED", str(r["attempts"]),
                   f"{r['days_done']}/{r['days']}", "" if r["seconds"] is None else f"{r['seconds']:.0f}",
+                  "" if r["peak_rss_mb"] is None else f"{r['peak_rss_mb']:.0f}",
                   "" if r["status"] == "done" else f"{r['error']} (log: {r['log']})")
     Console().print(t)
     n_bad = len(result.failed)

@@ -110,12 +110,14 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
                            members=[m.name for m in chosen], retries=retries, host=socket.gethostname())
 
         def on_result(result: dict[str, Any], attempt: int) -> None:
+            attempt = attempt or _attempts(spec.out, sweep_run).get(result["name"], 0)
             kind = "member_finished" if result["status"] == "done" else "member_failed"
-            append_sweep_event(spec.out, kind, member=result["name"], sweep_run=sweep_run, attempt=attempt or None,
-                               error=result.get("error"), final=result.get("final"), seconds=result.get("seconds"))
+            append_sweep_event(spec.out, kind, member=result["name"], sweep_run=sweep_run, attempt=attempt,
+                               error=result.get("error"), final=result.get("final"), seconds=result.get("seconds"),
+                               peak_rss_mb=result.get("peak_rss_mb"))
             if echo:
                 tail = "" if result["status"] == "done" else f": {result.get('error')}"
-                echo(f"{result['name']}: {result['status']}" + (f" (attempt {attempt})" if attempt else "") + tail)
+                echo(f"{result['name']}: {result['status']} (attempt {attempt})" + tail)
 
         t0 = time.monotonic()
         if backend == "local":
@@ -135,7 +137,8 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
             rows.append({"name": m.name, "group": m.group, "status": res["status"],
                          "attempts": res.get("attempts") or attempts.get(m.name, 0),
                          "days_done": p["days_done"], "days": p["days_total"], "seconds": res.get("seconds"),
-                         "error": res.get("error"), "log": str(spec.out / "logs" / f"{m.name}.log")})
+                         "peak_rss_mb": res.get("peak_rss_mb"), "error": res.get("error"),
+                         "log": str(spec.out / "logs" / f"{m.name}.log")})
         append_sweep_event(spec.out, "sweep_finished", sweep_run=sweep_run, seconds=round(time.monotonic() - t0, 3),
                            failed=[r["name"] for r in rows if r["status"] != "done"])
         return SweepResult(spec=spec, rows=rows)

@@ -102,5 +102,8 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
         with open(log, "a") as f:
             f.write(traceback.format_exc())
         raise
+    import resource
+
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux reports KiB
     return {"name": name, "status": "done", "days_run": ran, "days_done": days_done, "days": c.cfg.days,
-            "seconds": round(time.monotonic() - t0, 3)}
+            "seconds": round(time.monotonic() - t0, 3), "peak_rss_mb": round(peak_mb, 1)}
