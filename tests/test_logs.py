@@ -220,6 +220,7 @@ def test_resume_mid_chunk_matches_one_go(tmp_path: Path) -> None:
     assert sha(part) == sha(reference)
     with pytest.raises(DataError, match="holds 6"):
         InteractionLogWriter.resume(part, 7, META)
+    assert sha(part) == sha(reference) and not (tmp_path / "part.mcap.resume").exists()
 
 
 def test_corrupt_and_foreign_files_give_one_line_errors(tmp_path: Path) -> None:

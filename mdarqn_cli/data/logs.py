@@ -252,7 +252,12 @@ class InteractionLogWriter:
         self.n_steps = 0
         self._closed = False
         if _resume_from is not None:
-            self._replay_prefix(_resume_from, _n_steps)
+            try:
+                self._replay_prefix(_resume_from, _n_steps)
+            except BaseException:
+                self._file.close()
+                self._tmp.unlink(missing_ok=True)
+                raise
             os.replace(self._tmp, self.path)
 
     # -- resume
