@@ -9,7 +9,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.protocol.stages.common import stimulus_turn
+from mdarqn_cli.protocol.stages.common import steering_maps, stimulus_turn
 
 
 def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: range,
@@ -29,11 +29,7 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
         action, greedy = decision.action, decision.greedy
         if info.get("logged_only"):
             action, greedy = int(info["logged_action"]), False
-        att = None
-        if decision.attention:
-            att = decision.attention.get(cfg.steering.stream)
-            if att is None:
-                att = next(iter(decision.attention.values()))
+        att = steering_maps(decision.attention, cfg.steering.stream)
         mark = None
         if greedy and att is not None:
             mark = steering.attention_mark(att[-1])

@@ -103,6 +103,15 @@ def stimulus_turn(stimuli: dict[str, Any] | None,
     return 0.0, 0.0
 
 
+def steering_maps(attention: dict[str, Any] | None, stream: str):
+    """The attention maps that steer (paper V-B): the configured stream's, else any stream's; None for MDQN."""
+    if not attention:
+        return None
+    if attention.get(stream) is not None:
+        return attention[stream]
+    return next((a for a in attention.values() if a is not None), None)
+
+
 def rng_state_json(rng: np.random.Generator) -> str:
     return json.dumps(rng.bit_generator.state)
 

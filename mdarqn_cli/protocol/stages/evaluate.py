@@ -14,7 +14,7 @@ import numpy as np
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
 from mdarqn_cli.evaluation.metrics import handshake_ratio, table1_metrics
-from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
+from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
 from mdarqn_cli.seeding import int_seed_for, rng_for
 
 NAME = "evaluate"
@@ -54,9 +54,8 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             chosen["fused"].extend(int(a) for a in fused.argmax(1))
             for m, q in per.items():
                 chosen.setdefault(m, []).extend(int(a) for a in np.asarray(q).argmax(1))
-            if att:
-                a = att.get(cfg.steering.stream)
-                a = a if a is not None else next(iter(att.values()))
+            a = steering_maps(att, cfg.steering.stream)
+            if a is not None:
                 att_last.extend(np.asarray(a)[:, -1])
             bar.advance(len(idx))
     records = reader.records()
