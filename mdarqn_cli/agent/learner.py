@@ -118,11 +118,12 @@ class StreamLearner:
         s_next = batch["s_next"].to(self.device)
         a = batch["a"].to(self.device, torch.int64)
         r = batch["r"].to(self.device, torch.float32)
-        y = self.td_target(r, s_next)
         self.online.train()
         with self.autocast():
             q = self.online(s).q.float()  # [B, T, 4]
         q_sa = q.gather(-1, a.view(-1, 1, 1).expand(-1, q.shape[1], 1)).squeeze(-1)  # [B, T]
+        # With gamma = 0 the target network's term vanishes: skip its forward pass.
+        y = self.td_target(r, s_next) if self.gamma > 0 else r.float().unsqueeze(1).expand_as(q_sa)
         if self.loss_steps == "last":
             q_sa, y = q_sa[:, -1:], y[:, -1:]
         delta = q_sa - y
