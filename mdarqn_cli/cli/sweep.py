@@ -37,9 +37,10 @@ OutOption = typer.Option(None, "--out", "-o", help="Sweep directory (default: ru
 def run(
     spec: Path = typer.Argument(..., help="Sweep spec YAML, e.g. experiments/sweeps/table1.yaml."),
     backend: str = typer.Option("local", "--backend", "-b", help="local (worker processes) or ray "
-                                "(pip install 'mdarqn[ray]')."),
-    workers: int = typer.Option(None, "--workers", "-w", help="Local backend: members run at once "
-                                f"(default: half the cores, here {default_workers()}).", show_default=False),
+                                "(needs Ray: pip install 'ray>=2.40')."),
+    workers: int = typer.Option(None, "--workers", "-w", help="Local backend: members run at once, "
+                                f"each with cores/N torch threads (default: half the cores, here "
+                                f"{default_workers()}).", show_default=False),
     address: str = typer.Option(None, "--address", help="Ray backend: address of an existing cluster "
                                 "(default: start a local Ray)."),
     out: Path = OutOption,
