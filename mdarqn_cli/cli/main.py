@@ -53,7 +53,9 @@ for _name in GROUPS:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: user mistakes become one line on stderr and exit code 2."""
     try:
-        app(args=argv, standalone_mode=False)
+        rv = app(args=argv, standalone_mode=False)
+        if isinstance(rv, int) and rv:
+            sys.exit(rv)
     except UserError as e:
         for line in str(e).splitlines() or [type(e).__name__]:
             typer.echo(f"error: {line}", err=True)
