@@ -7,6 +7,7 @@ exactly which world its robot lived in.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +28,7 @@ class SimConfig:
     #: Camera frames per second; 8 frames per decision (paper IV: 8 most recent frames).
     frame_rate: float = 10.0
     #: Expected arrivals per decision while fewer than max_people are present.
-    arrival_rate: float = 0.1
+    arrival_rate: float = 0.14
     #: Shares of the behaviours a new arrival starts with: passing, approaching, photo, group.
     arrival_mix: tuple[float, float, float, float] = (0.5, 0.3, 0.1, 0.1)
 
@@ -75,7 +76,9 @@ class SimConfig:
     hs_e_width: float = 0.05
     hs_reach_ok_m: float = 1.35
     hs_reach_max_m: float = 1.75
-    hs_target_half_angle_rad: float = 0.6
+    #: Within the camera's horizontal half field of view (about 0.49 rad): whom the robot offers its hand
+    #: to is someone it can see.
+    hs_target_half_angle_rad: float = 0.45
     #: Factor on p for someone who already shook hands (they avoid doing it again).
     hs_already_shook: float = 0.05
     #: The oracle calls a handshake acceptable when p reaches this.
@@ -138,6 +141,11 @@ class SimConfig:
     def to_dict(self) -> dict[str, Any]:
         """A plain dict (tuples as lists) that `from_dict` reads back."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @property
+    def view_half_angle_rad(self) -> float:
+        """Horizontal half field of view of the 4:3 head camera plus a body's half width of margin."""
+        return math.atan(math.tan(math.radians(self.fovy_deg) / 2) * 4 / 3) + 0.05
 
     @property
     def frame_dt(self) -> float:

@@ -247,7 +247,7 @@ class Crowd:
                 p.engagement = max(0.0, p.engagement - cfg.photo_annoyance)
                 self._leave(p, rng)
                 continue
-            if action == LOOK and seen and abs(wrap(p.bearing() - yaw)) < 0.55:
+            if action == LOOK and seen and abs(wrap(p.bearing() - yaw)) < cfg.view_half_angle_rad:
                 p.engagement = min(1.0, p.engagement + cfg.look_gain * self.proximity(p))
             elif action == WAVE and seen:
                 p.engagement = min(1.0, p.engagement + cfg.wave_gain * self.proximity(p))

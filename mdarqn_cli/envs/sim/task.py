@@ -69,7 +69,7 @@ def oracle(crowd: Crowd, yaw: float, p_success: float) -> dict:
     if p_success >= cfg.hs_acceptable_p:
         return {"acceptable": [HANDSHAKE], "best": HANDSHAKE}
     in_view = [p for p in crowd.active()
-               if abs(wrap(p.bearing() - yaw)) < 0.6 and p.distance() < cfg.sight_range_m]
+               if abs(wrap(p.bearing() - yaw)) < cfg.view_half_angle_rad and p.distance() < cfg.sight_range_m]
     if any(p.behaviour == PHOTO and crowd.sees_robot(p) for p in in_view):
         return {"acceptable": [WAIT, LOOK], "best": WAIT}
     receptive = [p for p in in_view if p.behaviour != LEAVING and not p.shook]
