@@ -5,9 +5,13 @@
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
 
-from mdarqn_cli.envs.sim.config import LAYOUTS, SimConfig
+# MuJoCo picks its GL backend when first imported, by any module of this package (FACTS.md: EGL).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from mdarqn_cli.envs.sim.config import LAYOUTS, SimConfig  # noqa: E402
 
 if TYPE_CHECKING:
     from mdarqn_cli.envs.sim.env import SocialInteractionEnv
