@@ -41,7 +41,7 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
         else:
             turn = stimulus_turn(info.get("stimuli"))
         env.steer(*turn)
-        nxt, reward, terminated, _truncated, nxt_info = env.step(action)
+        nxt, reward, terminated, truncated, nxt_info = env.step(action)
         outcome = (nxt_info.get("outcome") or {}).get("handshake")
         if outcome is None and action == HANDSHAKE:
             outcome = "success" if reward > 0 else "failure"
@@ -57,3 +57,6 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
         obs, info = nxt, nxt_info
         if terminated:
             return
+        if truncated:  # the scene is over: the next scene of the same seeded stream
+            obs, info = env.reset()
+            position = (0, 0)
