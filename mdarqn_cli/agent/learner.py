@@ -128,6 +128,13 @@ class StreamLearner:
             q_sa, y = q_sa[:, -1:], y[:, -1:]
         delta = q_sa - y
         loss = F.huber_loss(q_sa, y, reduction="sum", delta=1.0)
+        with torch.no_grad():  # before the step: q may alias parameters
+            metrics = {
+                "td_loss": float(loss),
+                "mean_abs_td": float(delta.abs().mean()),
+                "clipped_fraction": float((delta.abs() > 1).float().mean()),
+                "mean_max_q": float(q[:, -1].max(dim=-1).values.mean()),
+            }
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         n_grad, n_clamped = 0, 0
@@ -138,25 +145,21 @@ class StreamLearner:
                 p.grad.clamp_(-self.grad_clip, self.grad_clip)
         self.optimizer.step()
         self.updates += 1
-        with torch.no_grad():
-            return {
-                "td_loss": float(loss),
-                "mean_abs_td": float(delta.abs().mean()),
-                "clipped_fraction": float((delta.abs() > 1).float().mean()),
-                "mean_max_q": float(q[:, -1].max(dim=-1).values.mean()),
-                "grad_clamped_fraction": n_clamped / max(n_grad, 1),
-            }
+        metrics["grad_clamped_fraction"] = n_clamped / max(n_grad, 1)
+        return metrics
 
     def state_dict(self) -> dict:
-        """Online, target and optimizer state plus the update counter (torch tensors and plain Python)."""
-        return {"online": self.online.state_dict(), "target": self.target.state_dict(),
-                "optimizer": self.optimizer.state_dict(), "updates": self.updates}
+        """A snapshot (deep copies, so later updates do not alter it) of the online, target and optimizer
+        state plus the update counter: torch tensors and plain Python."""
+        return copy.deepcopy({"online": self.online.state_dict(), "target": self.target.state_dict(),
+                              "optimizer": self.optimizer.state_dict(), "updates": self.updates})
 
     def load_state_dict(self, state: dict) -> None:
         """Restore what `state_dict` returned; training then continues bit-identically (fp32 CPU)."""
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        # torch's Optimizer.load_state_dict keeps the given tensors as its buffers: copy them first.
+        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
         self.updates = int(state["updates"])
 
     def flat_state(self) -> dict[str, torch.Tensor]:

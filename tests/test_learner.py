@@ -1,0 +1,155 @@
+"""DQN learner (DESIGN.md section 4): centred RMSProp by hand, Huber/TD clipping, gradient clamping,
+TD targets from the target network, and a bit-identical state round trip."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from mdarqn_cli.agent.learner import DQNRMSprop, StreamLearner
+from mdarqn_cli.agent.networks import MDARQNStream, MDQNStream, StreamOutput
+
+LR = 2.5e-4
+
+
+class BiasQ(nn.Module):
+    """A network whose Q_t(s, a) is a free parameter b[t, a] for every state: gradients are hand-computable."""
+
+    def __init__(self, b: list[list[float]]) -> None:
+        super().__init__()
+        self.b = nn.Parameter(torch.tensor(b, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> StreamOutput:
+        return StreamOutput(q=self.b.unsqueeze(0).expand(x.shape[0], -1, -1), attention=None)
+
+
+def batch(a: list[int], r: list[float]) -> dict[str, torch.Tensor]:
+    n = len(a)
+    return {"s": torch.zeros(n, 1), "s_next": torch.zeros(n, 1), "a": torch.tensor(a, dtype=torch.int64),
+            "r": torch.tensor(r, dtype=torch.float32)}
+
+
+def rmsprop_first_step(w: float, dw: float, lr: float = LR) -> float:
+    # g = 0.05 dw, g2 = 0.05 dw^2: w - lr dw / sqrt(0.05 dw^2 - 0.0025 dw^2 + 0.01).
+    return w - lr * dw / math.sqrt(0.0475 * dw * dw + 0.01)
+
+
+def test_one_dqn_rmsprop_step_by_hand():
+    w = nn.Parameter(torch.tensor([1.0, -2.0]))
+    opt = DQNRMSprop([w])
+    (torch.tensor([2.0, 0.5]) * w).sum().backward()  # dw = [2, 0.5]
+    opt.step()
+    # dw = 2: sqrt(0.19 + 0.01) = 0.4472136; 1 - 2.5e-4 * 2 / 0.4472136 = 0.99888197.
+    # dw = 0.5: sqrt(0.011875 + 0.01) = 0.1479020; -2 - 2.5e-4 * 0.5 / 0.1479020 = -2.00084515.
+    torch.testing.assert_close(w.detach(), torch.tensor([0.99888197, -2.00084515]), rtol=0, atol=1e-7)
+    # Second step, same gradient 2: g = 0.195, g2 = 0.39, sqrt(0.39 - 0.038025 + 0.01) = 0.6016436.
+    opt.step()
+    assert float(w.detach()[0]) == pytest.approx(0.99888197 - 2.5e-4 * 2 / 0.6016436, abs=1e-7)
+
+
+def test_eps_is_inside_the_square_root():
+    # torch's centred RMSprop puts eps outside the root: after one step it moves w by a different amount.
+    w1, w2 = nn.Parameter(torch.tensor([1.0])), nn.Parameter(torch.tensor([1.0]))
+    ours = DQNRMSprop([w1])
+    theirs = torch.optim.RMSprop([w2], lr=LR, alpha=0.95, eps=0.01, centered=True)
+    for w in (w1, w2):
+        (2.0 * w).sum().backward()
+    ours.step()
+    theirs.step()
+    assert float(w1) == pytest.approx(1 - LR * 2 / math.sqrt(0.2), abs=1e-7)
+    assert float(w2) == pytest.approx(1 - LR * 2 / (math.sqrt(0.19) + 0.01), abs=1e-7)
+
+
+def test_huber_clipping_and_gradient_clamping_by_hand():
+    # Two time steps, gamma 0: y = r. Action 0: b = 3, r = 0 in 8 samples -> delta 3 clipped to 1 each,
+    # gradient 8 on b[t, 0], clamped to 5. Action 1: b = 0.25, r = 0 in 2 samples -> gradient 0.5.
+    b0 = [[3.0, 0.25, 0.0, 0.0], [3.0, 0.25, 0.0, 0.0]]
+    learner = StreamLearner(BiasQ(b0), lr=LR, gamma=0.0)
+    m = learner.update(batch([0] * 8 + [1] * 2, [0.0] * 10))
+    # Huber: |3| -> 3 - 0.5 = 2.5 (x 8 x 2 steps); 0.25 -> 0.25^2 / 2 = 0.03125 (x 2 x 2).
+    assert m["td_loss"] == pytest.approx(2.5 * 16 + 0.03125 * 4)
+    assert m["clipped_fraction"] == pytest.approx(16 / 20)
+    assert m["grad_clamped_fraction"] == pytest.approx(2 / 8)
+    assert m["mean_max_q"] == pytest.approx(3.0)
+    b = learner.online.b.detach()
+    for t in range(2):
+        assert float(b[t, 0]) == pytest.approx(rmsprop_first_step(3.0, 5.0), abs=1e-7)
+        assert float(b[t, 1]) == pytest.approx(rmsprop_first_step(0.25, 0.5), abs=1e-7)
+        assert float(b[t, 2]) == 0.0 and float(b[t, 3]) == 0.0
+
+
+def test_loss_on_the_last_step_only():
+    learner = StreamLearner(BiasQ([[1.0, 0, 0, 0]] * 3), lr=LR, gamma=0.0, loss_steps="last")
+    m = learner.update(batch([0], [0.5]))
+    assert m["td_loss"] == pytest.approx(0.5 * 0.5**2)  # one term, delta 0.5
+    b = learner.online.b.detach()
+    assert torch.equal(b[:2], torch.tensor([[1.0, 0, 0, 0]] * 2))
+    assert float(b[2, 0]) == pytest.approx(rmsprop_first_step(1.0, 0.5), abs=1e-7)
+
+
+def test_td_target_uses_the_target_network_until_synced():
+    # y_t = r + 0.99 * max_a Q_target,t = 0.1 + 0.99 * 0.5 = 0.595; Q(s, 2) = 0.2: delta = -0.395.
+    b0 = [[0.0, 0.5, 0.2, 0.1]]
+    learner = StreamLearner(BiasQ(b0), lr=LR, gamma=0.99)
+    m = learner.update(batch([2, 2], [0.1, 0.1]))
+    assert m["td_loss"] == pytest.approx(2 * 0.5 * 0.395**2, rel=1e-5)
+    assert torch.equal(learner.target.b.detach(), torch.tensor(b0))  # the target is not trained
+    assert float(learner.online.b[0, 2]) == pytest.approx(rmsprop_first_step(0.2, -0.79), abs=1e-7)
+    learner.sync_target()
+    assert torch.equal(learner.target.b, learner.online.b)
+    assert not learner.target.b.requires_grad
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError):
+        StreamLearner(BiasQ([[0.0] * 4]), loss_steps="first")
+    with pytest.raises(ValueError):
+        StreamLearner(BiasQ([[0.0] * 4]), precision="fp16")
+    with pytest.raises(ValueError):
+        DQNRMSprop([nn.Parameter(torch.zeros(1))], lr=-1)
+
+
+def real_batch(seed: int, n: int = 2) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {"s": torch.rand(n, 8, 198, 198, generator=g), "s_next": torch.rand(n, 8, 198, 198, generator=g),
+            "a": torch.randint(0, 4, (n,), generator=g), "r": torch.tensor([1.0, -0.1][:n])}
+
+
+def params(learner: StreamLearner) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in learner.online.parameters()]
+
+
+@pytest.mark.parametrize("make", [MDARQNStream, MDQNStream])
+def test_state_round_trip_continues_bit_identically(make, tmp_path):
+    torch.manual_seed(0)
+    a = StreamLearner(make())
+    for i in range(2):
+        a.update(real_batch(i))
+    a.sync_target()
+    a.update(real_batch(2))
+    save_file(a.flat_state(), tmp_path / "state.safetensors")
+    snapshot = a.state_dict()
+    torch.manual_seed(1)  # differently initialised: everything must come from the saved state
+    b = StreamLearner(make())
+    b.load_flat_state(load_file(tmp_path / "state.safetensors"))
+    assert b.updates == 3
+    torch.manual_seed(2)
+    c = StreamLearner(make())
+    c.load_state_dict(snapshot)
+    ma = a.update(real_batch(3))
+    for other in (b, c):
+        assert other.update(real_batch(3)) == ma
+        for pa, po in zip(params(a), params(other), strict=True):
+            assert torch.equal(pa, po)
+
+
+def test_flat_state_with_wrong_keys_is_refused():
+    learner = StreamLearner(MDQNStream())
+    flat = learner.flat_state()
+    del flat["online.head.0.weight"]
+    with pytest.raises(ValueError, match="missing"):
+        StreamLearner(MDQNStream()).load_flat_state(flat)
