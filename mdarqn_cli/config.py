@@ -282,9 +282,17 @@ def from_dict(data: dict[str, Any]) -> CampaignConfig:
         from mdarqn_cli.envs.sim.config import SimConfig  # validated by the simulator's own schema
 
         try:
-            SimConfig.from_dict(cfg.env.sim)
+            sim = SimConfig.from_dict(cfg.env.sim)
         except UserError as e:
             raise ConfigError([f"env.sim: {e}"]) from None
+    else:
+        from mdarqn_cli.envs.sim.config import SimConfig
+
+        sim = SimConfig()
+    if cfg.env.kind == "sim" and cfg.collect.episode_steps > sim.scene_steps:
+        # an episode is one scene: the replay memory never pairs s with an s' from another scene
+        raise ConfigError([f"collect.episode_steps: expected <= env.sim.scene_steps ({sim.scene_steps}), "
+                           f"got {cfg.collect.episode_steps}"])
     return cfg
 
 
