@@ -49,6 +49,8 @@ class ReplayMemory:
         self._plans: list[AugmentationPlan] = []
         self._cache: OrderedDict[tuple[int, int, str], np.ndarray] = OrderedDict()
         self._rows = np.zeros((0, 5), dtype=np.int64)  # log, step, x0, y0, mirror
+        #: Experiences (steps with a successor) in memory: at most `capacity`.
+        self.n_experiences = 0
 
     def add_day(self, log_path: str | Path, plan: AugmentationPlan) -> None:
         """Add a day's log and its augmentation plan; the oldest experiences beyond capacity drop out.
