@@ -283,3 +283,22 @@ def test_indexed_open_agrees_with_full_scan(tmp_path: Path) -> None:
         a, b = fast.step(i), full.step(i)
         assert a.record == b.record and np.array_equal(a.gray, b.gray)
         assert (a.depth is None) == (i == 1) and (i == 1 or np.array_equal(a.depth, b.depth))
+
+
+def test_cut_anywhere_reads_a_correct_prefix(tmp_path: Path) -> None:
+    """A file cut at any byte (a writer killed mid-write) gives the steps of its complete chunks, no error."""
+    path = tmp_path / "log.mcap"
+    write_in_one_go(path, 6, 2)
+    data = path.read_bytes()
+    counts = []
+    for cut in sorted({int(x) for x in np.random.default_rng(3).integers(8, len(data), 40)} | {8, 20}):
+        part = tmp_path / "cut.mcap"
+        part.write_bytes(data[:cut])
+        r = InteractionLogReader(part)
+        assert not r.complete
+        for i in range(len(r)):
+            s = r.step(i)
+            assert s.record["step"] == i and np.array_equal(s.depth, frames_for(i)[1])
+        counts.append(len(r))
+        r.close()
+    assert counts == sorted(counts) and counts[0] == 0 and counts[-1] >= 4
