@@ -9,6 +9,7 @@ keyed "<stream>.<learner key>" (see `StreamLearner.flat_state`).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -160,7 +161,9 @@ class DualStreamAgent:
             net = self._net(learner, which)
             tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
             path = self.weights_path(path_prefix, s)
-            save_file(tensors, str(path), metadata=self._metadata(s, which))
+            # one metadata key holding canonical JSON: safetensors keeps metadata in a hash map whose order
+            # differs between processes, and the file must be byte-identical across runs (exact resume)
+            save_file(tensors, str(path), metadata={"mdarqn": json.dumps(self._metadata(s, which), sort_keys=True)})
             paths.append(path)
         return paths
 
@@ -175,7 +178,7 @@ class DualStreamAgent:
                 raise ValueError(f"{path}: no such weights file")
             try:
                 with safe_open(str(path), framework="pt") as f:
-                    meta = f.metadata() or {}
+                    meta = json.loads((f.metadata() or {}).get("mdarqn", "{}"))
                 tensors = load_file(str(path))
             except Exception as e:  # safetensors raises its own error types for corrupt headers
                 raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
