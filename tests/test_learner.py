@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from mdarqn_cli.agent.agent import DualStreamAgent
 from mdarqn_cli.agent.learner import DQNRMSprop, StreamLearner
 from mdarqn_cli.agent.networks import MDARQNStream, MDQNStream, StreamOutput
 
@@ -60,8 +62,8 @@ def test_eps_is_inside_the_square_root():
         (2.0 * w).sum().backward()
     ours.step()
     theirs.step()
-    assert float(w1) == pytest.approx(1 - LR * 2 / math.sqrt(0.2), abs=1e-7)
-    assert float(w2) == pytest.approx(1 - LR * 2 / (math.sqrt(0.19) + 0.01), abs=1e-7)
+    assert float(w1.detach()) == pytest.approx(1 - LR * 2 / math.sqrt(0.2), abs=1e-7)
+    assert float(w2.detach()) == pytest.approx(1 - LR * 2 / (math.sqrt(0.19) + 0.01), abs=1e-7)
 
 
 def test_huber_clipping_and_gradient_clamping_by_hand():
@@ -153,3 +155,101 @@ def test_flat_state_with_wrong_keys_is_refused():
     del flat["online.head.0.weight"]
     with pytest.raises(ValueError, match="missing"):
         StreamLearner(MDQNStream()).load_flat_state(flat)
+
+
+# --- the dual-stream agent -------------------------------------------------------------------------------
+
+def observation(rng: np.random.Generator, n: int | None = None) -> dict[str, np.ndarray]:
+    shape = (8, 240, 320) if n is None else (n, 8, 240, 320)
+    return {"gray": rng.integers(0, 256, size=shape, dtype=np.uint8),
+            "depth": rng.integers(0, 6000, size=shape, dtype=np.uint16)}
+
+
+def agent_batches(seed: int, n: int = 2) -> dict[str, dict[str, torch.Tensor]]:
+    b = real_batch(seed, n)
+    return {"gray": b, "depth": {**b, "s": b["s"].flip(-1), "s_next": b["s_next"].flip(-1)}}
+
+
+def test_agent_act_fuses_the_streams_step_8_values():
+    agent = DualStreamAgent(seed=3)
+    rng = np.random.default_rng(0)
+    d = agent.act(observation(rng), epsilon=0.0, rng=rng)
+    assert d.greedy and set(d.q) == {"gray", "depth"}
+    assert all(d.q[s].shape == (4,) and d.attention[s].shape == (8, 7, 7) for s in d.q)
+    assert np.allclose(d.attention["gray"].sum(axis=(1, 2)), 1.0, atol=1e-5)
+
+    def normalised(q: np.ndarray) -> np.ndarray:  # the guarded sum rule, written out again
+        q = q.astype(np.float64)
+        if q.min() <= 0:
+            q = q - q.min() + 1e-6
+        return q / q.sum()
+
+    want = 0.5 * (normalised(d.q["gray"]) + normalised(d.q["depth"]))
+    assert np.allclose(d.q_fused, want, atol=1e-6)
+    assert d.action == int(np.argmax(d.q_fused))
+    explore = agent.act(observation(rng), epsilon=1.0, rng=rng)
+    assert not explore.greedy and 0 <= explore.action < 4
+
+
+def test_agent_batch_evaluation_matches_single_decisions():
+    agent = DualStreamAgent(model="mdqn", seed=4)
+    rng = np.random.default_rng(1)
+    obs = observation(rng, 3)
+    fused, q, att = agent.q_values(obs, batch_size=2)
+    assert fused.shape == (3, 4) and q["depth"].shape == (3, 4) and att["gray"] is None
+    one = agent.act({k: v[1] for k, v in obs.items()}, epsilon=0.0, rng=rng)
+    assert np.allclose(one.q_fused, fused[1], atol=1e-5)
+
+
+def test_agent_seed_decides_the_initial_weights():
+    a, b = DualStreamAgent(model="mdqn", seed=5), DualStreamAgent(model="mdqn", seed=5)
+    c = DualStreamAgent(model="mdqn", seed=6)
+    gray_only = DualStreamAgent(model="mdqn", seed=5, streams=("gray",))
+    pa, pc = params(a.learners["gray"]), params(c.learners["gray"])
+    assert all(torch.equal(x, y) for x, y in zip(pa, params(b.learners["gray"]), strict=True))
+    assert all(torch.equal(x, y) for x, y in zip(pa, params(gray_only.learners["gray"]), strict=True))
+    assert not torch.equal(pa[0], pc[0])
+    assert not torch.equal(pa[0], params(a.learners["depth"])[0])
+
+
+def test_agent_full_state_resumes_bit_identically(tmp_path):
+    a = DualStreamAgent(model="mdqn", seed=1)
+    a.update(agent_batches(0))
+    a.sync_target()
+    a.update(agent_batches(1))
+    save_file(a.full_state(), tmp_path / "agent.safetensors")
+    b = DualStreamAgent(model="mdqn", seed=2)
+    b.load_full_state(load_file(tmp_path / "agent.safetensors"))
+    ma, mb = a.update(agent_batches(2)), b.update(agent_batches(2))
+    assert ma == mb
+    fa, fb = a.full_state(), b.full_state()
+    assert fa.keys() == fb.keys() and all(torch.equal(fa[k], fb[k]) for k in fa)
+    with pytest.raises(ValueError, match="streams"):
+        DualStreamAgent(model="mdqn", streams=("depth",)).load_full_state(fa)
+
+
+def test_agent_weights_files(tmp_path):
+    a = DualStreamAgent(seed=1)
+    paths = a.save_weights(tmp_path / "online")
+    assert [p.name for p in paths] == ["online_gray.safetensors", "online_depth.safetensors"]
+    b = DualStreamAgent(seed=2)
+    b.load_weights(tmp_path / "online")
+    for s in ("gray", "depth"):
+        assert all(torch.equal(x, y) for x, y in zip(params(a.learners[s]), params(b.learners[s]), strict=True))
+    with pytest.raises(ValueError, match="model"):
+        DualStreamAgent(model="mdqn").load_weights(tmp_path / "online")
+    with pytest.raises(ValueError, match="no such"):
+        b.load_weights(tmp_path / "missing")
+    (tmp_path / "bad_gray.safetensors").write_bytes(b"not a safetensors file")
+    (tmp_path / "bad_depth.safetensors").write_bytes(b"x")
+    with pytest.raises(ValueError, match="readable"):
+        b.load_weights(tmp_path / "bad")
+
+
+def test_agent_bf16_runs_with_fp32_master_weights():
+    agent = DualStreamAgent(seed=0, precision="bf16", streams=("depth",))
+    m = agent.update({"depth": real_batch(0)})["depth"]
+    assert np.isfinite(m["td_loss"])
+    assert all(p.dtype == torch.float32 for p in agent.learners["depth"].online.parameters())
+    d = agent.act(observation(np.random.default_rng(0)), 0.0, np.random.default_rng(0))
+    assert d.q_fused.dtype == np.float32 and np.isfinite(d.q_fused).all()
