@@ -94,7 +94,7 @@ def test_kill_between_publish_and_done(twin, tmp_path):
 
 def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
     """A fork without overrides recomputes day 3 from the shared days 1-2: the same bytes as the parent's."""
-    fork = tmp_path / "fork"
+    fork = tmp_path / "smoke"  # the same name as the parent: the logs' metadata carry the campaign's name
     mdarqn("campaign", "fork", str(twin), str(fork), "--from-day", "3")
     assert (fork / "day_01" / "learn").is_symlink() and (fork / "testset").is_symlink()
     assert not (fork / "day_03").exists()
