@@ -100,7 +100,7 @@ def test_td_target_uses_the_target_network_until_synced():
     m = learner.update(batch([2, 2], [0.1, 0.1]))
     assert m["td_loss"] == pytest.approx(2 * 0.5 * 0.395**2, rel=1e-5)
     assert torch.equal(learner.target.b.detach(), torch.tensor(b0))  # the target is not trained
-    assert float(learner.online.b[0, 2]) == pytest.approx(rmsprop_first_step(0.2, -0.79), abs=1e-7)
+    assert float(learner.online.b.detach()[0, 2]) == pytest.approx(rmsprop_first_step(0.2, -0.79), abs=1e-7)
     learner.sync_target()
     assert torch.equal(learner.target.b, learner.online.b)
     assert not learner.target.b.requires_grad

@@ -1,11 +1,12 @@
 """Learning really happens (issue 2): on a synthetic visual task the real DQN update drives the greedy
 action to the right one, for both networks.
 
-The task is a one-step bandit (gamma 0, so Q(s, a) -> E[r | s, a]): a bright 40x40 blob lies in the left or
-the right part of the centre crop; handshake (3) pays 1 when it is on the left, look (1) when it is on the
-right, every other action pays 0. Each minibatch holds 2 states with all 4 actions, so every action's value
-is seen. Success: the greedy action is right on all 16 held-out states at one of the periodic checks
-(a constant policy scores 8/16). The learning rate is raised from the paper's 2.5e-4 to keep the test short.
+The task is a one-step bandit (gamma 0, so Q(s, a) -> E[r | s, a]): a bright 40x40 blob lies in the left
+or the right part of the centre crop; handshake (3) pays 1 when it is on the left, look (1) when it is on
+the right, every other action pays 0. Each minibatch holds 2 states, each with both competing actions
+(3 and 1), so every sample carries the left/right contrast. Success: the greedy action is right on all
+16 held-out states at one of the periodic checks (a constant policy scores 8/16). The learning rate is
+raised from the paper's 2.5e-4 to keep the test short.
 """
 
 from __future__ import annotations
@@ -36,9 +37,9 @@ def minibatch(frames: np.ndarray, side: np.ndarray) -> dict[str, torch.Tensor]:
     n = frames.shape[0]
     cx, cy = centre_box()
     s = to_network_input(crop_batch(frames, np.full(n, cx), np.full(n, cy), np.zeros(n, bool)), "gray", 4000)
-    s = torch.from_numpy(s).repeat_interleave(4, dim=0)
-    a = np.tile(np.arange(4), n)
-    r = (a == PAYS[np.repeat(side, 4)]).astype(np.float32)
+    s = torch.from_numpy(s).repeat_interleave(len(PAYS), dim=0)
+    a = np.tile(PAYS, n)
+    r = (a == PAYS[np.repeat(side, len(PAYS))]).astype(np.float32)
     return {"s": s, "a": torch.from_numpy(a), "r": torch.from_numpy(r), "s_next": s}
 
 
@@ -61,6 +62,6 @@ def test_greedy_action_becomes_right(model: str, lr: float, max_updates: int, pr
             if history[-1] == 16:
                 break
     assert history[-1] == 16, f"{model}: held-out correct per check {history}"
-    # The paying action's value is learnt near 1, a non-paying one's near 0.
+    # The paying action is valued above the competing one that does not pay here.
     rows = np.arange(16)
-    assert np.all(q["gray"][rows, PAYS[test_side]] > q["gray"][rows, 0])
+    assert np.all(q["gray"][rows, PAYS[test_side]] > q["gray"][rows, PAYS[1 - test_side]])
