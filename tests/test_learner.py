@@ -189,6 +189,10 @@ def test_agent_act_fuses_the_streams_step_8_values():
     assert d.action == int(np.argmax(d.q_fused))
     explore = agent.act(observation(rng), epsilon=1.0, rng=rng)
     assert not explore.greedy and 0 <= explore.action < 4
+    with pytest.raises(ValueError, match="uint16"):
+        agent.act({"gray": observation(rng)["gray"], "depth": np.zeros((8, 240, 320), np.float32)}, 0.0, rng)
+    with pytest.raises(ValueError, match="'depth'"):
+        agent.act({"gray": observation(rng)["gray"]}, 0.0, rng)
 
 
 def test_agent_batch_evaluation_matches_single_decisions():

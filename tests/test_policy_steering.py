@@ -78,6 +78,7 @@ def test_indicators_default_fifths():
 def test_indicators_custom_thresholds():
     assert indicators((25.0, 25.0), (10, 20, 30, 40)) == (0, 0)
     assert indicators((25.0, 105.0), ((10, 20, 30, 40), (100, 120, 140, 160))) == (0, -1)
+    assert indicators((25.0, 105.0), ((10, 20, 30, 40), None)) == (0, 0)  # y: default fifths
     with pytest.raises(ValueError):
         indicators((1.0, 1.0), (30, 20, 10, 0))
 

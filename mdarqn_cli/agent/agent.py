@@ -21,7 +21,7 @@ from mdarqn_cli.agent.fusion import METHODS, fuse
 from mdarqn_cli.agent.learner import StreamLearner
 from mdarqn_cli.agent.networks import make_stream
 from mdarqn_cli.agent.policy import epsilon_greedy
-from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, MODALITIES
+from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, FRAMES, HEIGHT, MODALITIES, WIDTH
 from mdarqn_cli.data.augment import centre_box, crop_batch, to_network_input
 from mdarqn_cli.seeding import int_seed_for
 
@@ -74,8 +74,19 @@ class DualStreamAgent:
 
     # --- acting and evaluation -------------------------------------------------------------------------
 
-    def _inputs(self, obs_batch: dict[str, np.ndarray], stream: str, depth_max_mm: int) -> torch.Tensor:
-        frames = obs_batch[stream]
+    @staticmethod
+    def _check(obs_batch: dict[str, np.ndarray], stream: str) -> np.ndarray:
+        """The stream's frames, or ValueError unless they are uint8 grey / uint16 depth [B, 8, 240, 320]."""
+        frames = obs_batch.get(stream)
+        frames = None if frames is None else np.asarray(frames)
+        want = np.uint8 if stream == "gray" else np.uint16
+        if frames is None or frames.ndim != 4 or frames.shape[1:] != (FRAMES, HEIGHT, WIDTH) or frames.dtype != want:
+            got = None if frames is None else f"{frames.dtype} {list(frames.shape)}"
+            raise ValueError(f"observation {stream!r}: expected {np.dtype(want)} [B, {FRAMES}, {HEIGHT}, {WIDTH}], "
+                             f"got {got}")
+        return frames
+
+    def _inputs(self, frames: np.ndarray, stream: str, depth_max_mm: int) -> torch.Tensor:
         b = frames.shape[0]
         cx, cy = centre_box()
         crops = crop_batch(frames, np.full(b, cx), np.full(b, cy), np.zeros(b, bool))
@@ -88,16 +99,17 @@ class DualStreamAgent:
 
         Returns (fused [B, 4], stream -> step-8 Q [B, 4], stream -> attention [B, 8, 7, 7] or None).
         """
-        n = next(iter(obs_batch[s] for s in self.streams)).shape[0]
+        frames = {s: self._check(obs_batch, s) for s in self.streams}
+        n = frames[self.streams[0]].shape[0]
         q: dict[str, list[np.ndarray]] = {s: [] for s in self.streams}
         att: dict[str, list[np.ndarray] | None] = {s: [] for s in self.streams}
         for lo in range(0, n, batch_size):
-            chunk = {s: obs_batch[s][lo:lo + batch_size] for s in self.streams}
+            chunk = {s: frames[s][lo:lo + batch_size] for s in self.streams}
             for s in self.streams:
                 learner = self.learners[s]
                 learner.online.eval()
                 with learner.autocast():
-                    out = learner.online(self._inputs(chunk, s, depth_max_mm))
+                    out = learner.online(self._inputs(chunk[s], s, depth_max_mm))
                 q[s].append(out.q[:, -1].float().cpu().numpy())
                 if out.attention is None:
                     att[s] = None
@@ -113,7 +125,7 @@ class DualStreamAgent:
             depth_max_mm: int = DEFAULT_DEPTH_MAX_MM) -> Decision:
         """Epsilon-greedy on the fused step-8 Q-values of one observation (uint8 gray / uint16 depth
         [8, 240, 320]), centre crop. The networks run whatever epsilon is, so Q and attention are logged."""
-        fused, q, att = self.q_values({s: obs[s][None] for s in self.streams}, depth_max_mm)
+        fused, q, att = self.q_values({s: obs[s][None] for s in self.streams if s in obs}, depth_max_mm)
         action, greedy = epsilon_greedy(fused[0], epsilon, rng)
         return Decision(action=action, greedy=greedy, q_fused=fused[0], q={s: v[0] for s, v in q.items()},
                         attention={s: (None if v is None else v[0]) for s, v in att.items()})

@@ -64,11 +64,12 @@ def _region(v: float, cuts: Sequence[float]) -> int:
 def indicators(mark: tuple[float, float],
                thresholds: Sequence[float] | tuple[Sequence[float], Sequence[float]] | None = None
                ) -> tuple[int, int]:
-    """I = (I_x, I_y) in {-2..2}^2 of a mark; thresholds: 4 cut points for both axes, or (x cuts, y cuts)."""
+    """I = (I_x, I_y) in {-2..2}^2 of a mark; thresholds: 4 cut points for both axes, or (x cuts, y cuts)
+    where None stands for that axis's default."""
     if thresholds is None:
         tx = ty = default_thresholds()
-    elif len(thresholds) == 2 and all(isinstance(t, Sequence | np.ndarray) for t in thresholds):
-        tx, ty = thresholds  # type: ignore[misc]
+    elif len(thresholds) == 2 and all(t is None or isinstance(t, Sequence | np.ndarray) for t in thresholds):
+        tx, ty = (default_thresholds() if t is None else t for t in thresholds)  # None: that axis's default
     else:
         tx = ty = thresholds  # type: ignore[assignment]
     return _region(mark[0], tx), _region(mark[1], ty)  # type: ignore[arg-type]
