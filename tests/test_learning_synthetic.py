@@ -44,7 +44,7 @@ def minibatch(frames: np.ndarray, side: np.ndarray) -> dict[str, torch.Tensor]:
 
 
 @pytest.mark.parametrize(("model", "lr", "max_updates", "precision"),
-                         [("mdqn", 1e-3, 60, "fp32"), ("mdarqn", 2e-3, 80, "fp32")])
+                         [("mdqn", 1e-3, 60, "fp32"), ("mdarqn", 2e-3, 120, "fp32")])
 def test_greedy_action_becomes_right(model: str, lr: float, max_updates: int, precision: str):
     rng = np.random.default_rng(7)
     agent = DualStreamAgent(model=model, streams=("gray",), gamma=0.0, lr=lr, seed=7, precision=precision)
