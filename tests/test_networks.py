@@ -112,13 +112,14 @@ def test_states_in_a_batch_are_independent():
 
 def test_attention_follows_the_hidden_state():
     # Eq. 6 conditions alpha on h_{t-1}: with the same frame at every step, step 1 (h_0 = 0) and step 2
-    # see identical features a_l but different h, so their maps differ; with W_h zeroed they coincide.
+    # see identical features a_l and differ only through W_h h_1; with W_h zeroed their maps are identical.
     torch.manual_seed(4)
     net = MDARQNStream()
     x = torch.rand(1, 1, 198, 198).expand(1, 8, 198, 198).contiguous()
-    beta = net(x).attention
-    assert not torch.allclose(beta[0, 0], beta[0, 1])
     with torch.no_grad():
+        net.attention.W_h.weight.mul_(100)  # at initialisation its effect is below float resolution
+        beta = net(x).attention
+        assert float((beta[0, 0] - beta[0, 1]).abs().max()) > 1e-6
         net.attention.W_h.weight.zero_()
-    beta = net(x).attention
-    torch.testing.assert_close(beta[0, 0], beta[0, 1])
+        beta = net(x).attention
+    assert torch.equal(beta[0, 0], beta[0, 1])
