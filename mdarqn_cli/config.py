@@ -104,6 +104,7 @@ class CollectConfig:
 
     steps_per_day: list[int] = field(default_factory=lambda: list(PAPER_STEPS_PER_DAY))
     episode_steps: int = 50  # a scene lasts this long; episodes are the collect stage's checkpoints
+    workers: int = 1  # rendering processes; episodes are independent, so the log is the same for any count
 
 
 @dataclass
@@ -245,6 +246,7 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(len(spd) in (1, cfg.days) if isinstance(spd, list) else False,
          f"collect.steps_per_day: expected 1 or {cfg.days} entries (one per day), got {len(spd)}")
     need(all(isinstance(s, int) and s >= 2 for s in spd), "collect.steps_per_day: every day needs >= 2 steps")
+    need(1 <= cfg.collect.workers <= 64, f"collect.workers: expected 1..64, got {cfg.collect.workers}")
     need(cfg.collect.episode_steps >= 2, f"collect.episode_steps: expected >= 2, got {cfg.collect.episode_steps}")
     streams = cfg.agent.streams
     need(len(streams) >= 1 and len(set(streams)) == len(streams) and set(streams) <= {"gray", "depth"},
