@@ -1,0 +1,196 @@
+"""The whole benchmark in one run (issue 6): figures of this machine, ratios against its measured peak.
+
+Sections: machine, peak, learner (MDARQN and MDQN, fp32 and bf16, CPU and CUDA when present, plus the
+reference learner), decision latency, collect (1 and N workers), logs (MCAP write / read), replay,
+memory (peak RSS of a learn day in a subprocess) and projection (a paper-scale campaign's wall time).
+`quick=True` shrinks every size so the whole run takes seconds to a minute; its figures are not
+representative and say so (`"quick": true`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from mdarqn_cli.bench.collect import collect_rate
+from mdarqn_cli.bench.learner import learner_rate
+from mdarqn_cli.bench.logs import read_log, replay_rate, write_log
+from mdarqn_cli.bench.peak import matmul_peak
+
+SECTIONS = ("machine", "peak", "learner", "decision", "collect", "logs", "replay", "memory", "projection")
+#: Paper-scale figures (DESIGN.md section 4, experiments/paper.yaml).
+PAPER_UPDATES_PER_DAY = 800
+PAPER_MINIBATCH = 25
+PAPER_EVAL_DECISIONS = 560 + 200
+
+
+def _sizes(quick: bool) -> dict[str, int]:
+    if quick:
+        return dict(n=256, peak_repeats=2, batch=2, repeats=1, collect_steps=2, workers=2, log_steps=12,
+                    samples=8, minibatch=4, mem_updates=1, decisions=2)
+    return dict(n=2048, peak_repeats=5, batch=PAPER_MINIBATCH, repeats=3, collect_steps=20, workers=2,
+                log_steps=400, samples=500, minibatch=PAPER_MINIBATCH, mem_updates=20, decisions=10)
+
+
+def machine() -> dict[str, Any]:
+    """What the figures were measured on, including the load other processes put on it."""
+    from mdarqn_cli.protocol.stages.common import _has_bf16_units
+
+    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "bf16_units": _has_bf16_units(),
+            "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "load_average": list(os.getloadavg())}
+
+
+def peak(sz: dict[str, int], devices: list[str]) -> dict[str, Any]:
+    return {d: {"fp32_gflops": matmul_peak(torch.float32, sz["n"], sz["peak_repeats"], d),
+                "bf16_gflops": matmul_peak(torch.bfloat16, sz["n"], sz["peak_repeats"], d),
+                "n": sz["n"]} for d in devices}
+
+
+def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for d in devices:
+        for model in ("mdarqn", "mdqn"):
+            for prec in ("fp32", "bf16"):
+                rows.append(learner_rate(model, prec, sz["batch"], sz["repeats"],
+                                         peaks[d][f"{prec}_gflops"], device=d))
+            ref = learner_rate(model, "fp32", sz["batch"], sz["repeats"], peaks[d]["fp32_gflops"], device=d,
+                               reference=True)
+            for r in rows[-2:]:
+                r["speedup_vs_reference"] = ref["seconds_per_update"] / r["seconds_per_update"]
+            rows.append(ref)
+    return rows
+
+
+def decision(sz: dict[str, int]) -> list[dict[str, Any]]:
+    """Latency of one decision: both streams, 8 frames each, batch 1, centre crop and fusion included."""
+    from mdarqn_cli.agent.agent import DualStreamAgent
+
+    rng = np.random.default_rng(0)
+    obs = {"gray": rng.integers(0, 256, (8, 240, 320), dtype=np.uint8),
+           "depth": rng.integers(0, 5000, (8, 240, 320), dtype=np.uint16)}
+    out = []
+    for prec in ("fp32", "bf16"):
+        agent = DualStreamAgent(precision=prec)
+        agent.act(obs, 0.0, rng)
+        times = []
+        for _ in range(sz["decisions"]):
+            t0 = time.perf_counter()
+            agent.act(obs, 0.0, rng)
+            times.append(time.perf_counter() - t0)
+        out.append({"precision": prec, "median_ms": statistics.median(times) * 1e3,
+                    "best_ms": min(times) * 1e3, "decisions": len(times)})
+    return out
+
+
+def memory(log: Path, sz: dict[str, int]) -> dict[str, Any]:
+    """Peak RSS of a (shortened) learn day in a fresh interpreter, so this process's state does not count."""
+    cmd = [sys.executable, "-m", "mdarqn_cli.bench.memday", str(log), str(sz["mem_updates"]),
+           str(sz["minibatch"]), str(torch.get_num_threads())]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    out["shortened"] = f"{out['updates']} of {PAPER_UPDATES_PER_DAY} updates, one log of {out['experiences']} " \
+                       "experiences (replay holds an index and a bounded frame cache)"
+    return out
+
+
+def projection(res: dict[str, Any]) -> dict[str, Any]:
+    """Wall time of experiments/paper.yaml from the measured rates (learner at the campaign precision)."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.stages.common import resolved_precision
+
+    cfg = resolve(None, overrides=["precision=auto"])
+    prec = resolved_precision(cfg)
+    rate = {r["model"]: r for r in res["learner"] if r["device"] == "cpu" and not r["reference"]
+            and r["precision"] == prec}["mdarqn"]
+    steps = sum(cfg.collect.steps_per_day)
+    days = len(cfg.collect.steps_per_day)
+    collect_best = max(res["collect"], key=lambda c: c["steps_per_s"])
+    sample_s = PAPER_MINIBATCH / res["replay"]["samples_per_s"]
+    learn_day = PAPER_UPDATES_PER_DAY * (len(cfg.agent.streams) * rate["seconds_per_update"] + sample_s)
+    dec = {d["precision"]: d for d in res["decision"]}[prec]["median_ms"] / 1e3
+    collect_total = steps / collect_best["steps_per_s"]
+    evaluate_total = days * PAPER_EVAL_DECISIONS * dec
+    total = collect_total + days * learn_day + evaluate_total
+    return {"precision": prec, "days": days, "steps": steps, "collect_workers": collect_best["workers"],
+            "collect_day_2009_s": 2009 / collect_best["steps_per_s"], "learn_day_s": learn_day,
+            "collect_s": collect_total, "learn_s": days * learn_day, "evaluate_s": evaluate_total,
+            "total_s": total, "total_h": total / 3600,
+            "note": "evaluate counted as its decisions only (test set and live steps); live rendering not"}
+
+
+def run_bench(quick: bool = False, out: Path | None = None, progress=print) -> dict[str, Any]:
+    """Run every section; write JSON to `out` if given; return the results."""
+    sz = _sizes(quick)
+    devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+    res: dict[str, Any] = {"quick": quick, "sizes": sz, "started": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                                 time.gmtime())}
+    res["machine"] = machine()
+    progress("peak ...")
+    res["peak"] = peak(sz, devices)
+    progress("learner ...")
+    res["learner"] = learner(sz, devices, res["peak"])
+    progress("decision latency ...")
+    res["decision"] = decision(sz)
+    progress("collect ...")
+    one = collect_rate(1, sz["collect_steps"], threads=torch.get_num_threads(), keep=True)
+    many = collect_rate(sz["workers"], sz["collect_steps"], threads=1)
+    records = one.pop("_records")
+    many.pop("_records")
+    res["collect"] = [one, many]
+    with tempfile.TemporaryDirectory(prefix="mdarqn-bench-") as tmp:
+        log = Path(tmp) / "bench.mcap"
+        progress("logs ...")
+        res["logs"] = {"write": write_log(log, records, sz["log_steps"]), "read": read_log(log)}
+        progress("replay ...")
+        res["replay"] = replay_rate(log, sz["samples"], sz["minibatch"])
+        progress("memory ...")
+        res["memory"] = memory(log, sz)
+    res["projection"] = projection(res)
+    res["machine"]["load_average_end"] = list(os.getloadavg())
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
+    return res
+
+
+def table(res: dict[str, Any]) -> list[tuple[str, str]]:
+    """(label, figure) rows for printing."""
+    rows = [("load average (start / end)", f"{res['machine']['load_average'][0]:.2f} / "
+             f"{res['machine']['load_average_end'][0]:.2f} on {res['machine']['cores']} cores")]
+    for d, p in res["peak"].items():
+        rows.append((f"peak {d} fp32 / bf16 (matmul {p['n']})",
+                     f"{p['fp32_gflops']:.0f} / {p['bf16_gflops']:.0f} GFLOP/s"))
+    for r in res["learner"]:
+        name = f"learner {r['model']} {'REFERENCE fp32' if r['reference'] else r['precision']} {r['device']}"
+        extra = f", x{r['speedup_vs_reference']:.2f} vs ref" if "speedup_vs_reference" in r else ""
+        rows.append((name, f"{r['updates_per_s']:.3f} upd/s, {r['samples_per_s']:.1f} samples/s, "
+                           f"MFU {r['mfu'] * 100:.1f}%{extra}"))
+    for d in res["decision"]:
+        rows.append((f"decision latency {d['precision']}", f"{d['median_ms']:.1f} ms median"))
+    for c in res["collect"]:
+        rows.append((f"collect {c['workers']} worker(s)", f"{c['steps_per_s']:.2f} steps/s"))
+    w, r = res["logs"]["write"], res["logs"]["read"]
+    rows.append(("MCAP write / read", f"{w['mb_per_s']:.0f} / {r['mb_per_s']:.0f} MB/s raw "
+                 f"({w['file_mb'] / w['steps']:.2f} MB per step on disk)"))
+    rows.append(("replay sampling", f"{res['replay']['samples_per_s']:.0f} samples/s"))
+    rows.append(("peak RSS, learn day", f"{res['memory']['peak_rss_mb']:.0f} MB ({res['memory']['shortened']})"))
+    p = res["projection"]
+    rows.append((f"paper learn day ({p['precision']})", f"{p['learn_day_s'] / 60:.1f} min"))
+    rows.append((f"paper collect day (2009 steps, {p['collect_workers']} workers)",
+                 f"{p['collect_day_2009_s'] / 60:.1f} min"))
+    rows.append(("paper campaign projected", f"{p['total_h']:.2f} h"))
+    return rows
