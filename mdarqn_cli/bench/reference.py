@@ -66,7 +66,7 @@ class ReferenceLearner:
         for p in self.online.parameters():
             p.grad.clamp_(-self.grad_clip, self.grad_clip)
         self.optimizer.step()
-        return float(loss)
+        return float(loss.detach())
 
 
 __all__ = ["ReferenceLearner", "reference_q"]

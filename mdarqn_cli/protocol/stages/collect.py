@@ -8,12 +8,20 @@ with a seed derived from (campaign seed, day, episode) and draws its actions fro
 same way, so an episode depends on nothing before it but the (fixed) network. An episode is the
 checkpoint: the log is flushed and the count of finished episodes written; a resume rewrites the log up
 to that count and goes on with the next episode.
+
+Worker processes (`collect.workers` > 1): since episodes are independent, spawned workers (FACTS.md: a
+fork after a GL context hangs) each build the environment and the agent from the frozen config and
+yesterday's state file and run whole episodes; the parent writes them to the log in episode order with
+the same checkpoint per episode, so the log is byte-identical for any worker count. Workers run torch
+with the parent's thread count because fp32 results depend on it in the last bits.
 """
 
 from __future__ import annotations
 
 import json
-from collections import Counter
+import os
+from collections import Counter, deque
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,18 +73,22 @@ def run(ctx) -> dict[str, Any]:
         writer = InteractionLogWriter.resume(log_path, eps_ranges[done_eps - 1][1], metadata)
     else:
         writer = InteractionLogWriter(log_path, metadata)
-    env = _make_env(cfg, day)
     t0 = cfg.steps_before(day)
-    try:
-        with ctx.progress(f"day {day} collect", total=cfg.steps_on(day),
-                          completed=eps_ranges[done_eps - 1][1] if done_eps else 0) as bar:
-            for ep in range(done_eps, len(eps_ranges)):
-                _episode(cfg, day, ep, eps_ranges[ep], env, agent, schedule, writer, t0, bar)
-                writer.flush()
+    with ctx.progress(f"day {day} collect", total=cfg.steps_on(day),
+                      completed=eps_ranges[done_eps - 1][1] if done_eps else 0) as bar:
+        if cfg.collect.workers > 1 and len(eps_ranges) - done_eps > 1:
+            state = ctx.input("learn") / AGENT_STATE if day > 1 else None
+            episodes_out = _parallel_episodes(cfg, day, state, eps_ranges, done_eps)
+        else:
+            episodes_out = _serial_episodes(cfg, day, agent, schedule, eps_ranges, done_eps, t0)
+        for ep, steps in episodes_out:
+            for rec, gray, depth in steps:
+                writer.write_step(rec, gray, depth)
+                bar.advance(1)
                 crash_point(NAME, day)
-                write_json(ckpt_path, {"episodes": ep + 1})
-    finally:
-        env.close()
+            writer.flush()
+            crash_point(NAME, day)
+            write_json(ckpt_path, {"episodes": ep + 1})
     writer.close()
     ckpt_path.unlink()
     summary = summarize(log_path)
@@ -93,19 +105,112 @@ def _make_env(cfg: CampaignConfig, day: int):
     return RecordedEnv([Path(p) for p in cfg.env.logs], day=day)
 
 
-def _episode(cfg, day, ep, span, env, agent, schedule, writer, t0, bar) -> None:
+def _episode(cfg, day, ep, span, env, agent, schedule, t0) -> Iterator[tuple[dict, Any, Any]]:
+    """(record, gray frames, depth frames) for each step of episode `ep` (its own seeds: see the module)."""
     from mdarqn_cli.protocol.interact import interact
 
     rng = rng_for(cfg.seed, day, NAME, ep)
     if cfg.env.kind == "sim":
+        _forget_people(env)
         obs, info = env.reset(seed=int_seed_for(cfg.seed, day, NAME, 1_000_000 + ep))
     else:  # a recorded world is positioned, not seeded
         obs, info = env.reset(options={"start": span[0]})
     for rec in interact(cfg, env, agent, rng, range(*span), lambda t: schedule(t0 + t), obs, info):
         frames = rec.pop("_obs")
-        writer.write_step({"day": day, "episode": ep, **rec}, frames.get("gray"), frames.get("depth"))
-        bar.advance(1)
-        crash_point(NAME, day)
+        yield {"day": day, "episode": ep, **rec}, frames.get("gray"), frames.get("depth")
+
+
+def _forget_people(env) -> None:
+    """Return every person slot of the simulated crowd to its defaults before a seeded reset.
+
+    `Crowd._new_person` leaves a slot's previous occupant's patience and goal in place, so an episode run
+    after another differs from the same episode in a fresh world (a resume, a worker). Until the simulator
+    resets them itself, the episode boundary does it here: then an episode depends only on its seeds.
+    """
+    from dataclasses import fields
+
+    from mdarqn_cli.envs.sim.people import Person
+
+    for p in getattr(getattr(env, "crowd", None), "people", ()):
+        fresh = Person(slot=p.slot)
+        for f in fields(Person):
+            setattr(p, f.name, getattr(fresh, f.name))
+
+
+def _serial_episodes(cfg, day, agent, schedule, eps_ranges, done_eps, t0):
+    """Episodes in this process, streamed step by step (a crash point fires after every step)."""
+    env = _make_env(cfg, day)
+    try:
+        for ep in range(done_eps, len(eps_ranges)):
+            yield ep, _episode(cfg, day, ep, eps_ranges[ep], env, agent, schedule, t0)
+    finally:
+        env.close()
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(cfg_data: dict, day: int, state: str | None, threads: int) -> None:
+    """Build this worker's environment and agent once (spawned process)."""
+    import torch
+
+    from mdarqn_cli.agent.policy import EpsilonSchedule
+    from mdarqn_cli.config import from_dict
+
+    torch.set_num_threads(threads)
+    cfg = from_dict(cfg_data)
+    _WORKER.update(cfg=cfg, day=day, env=_make_env(cfg, day),
+                   agent=load_agent(cfg, Path(state) if state else None),
+                   schedule=EpsilonSchedule(cfg.policy.epsilon_start, cfg.policy.epsilon_end,
+                                            cfg.policy.anneal_steps))
+
+
+def _worker_episode(ep: int, span: tuple[int, int]) -> list[tuple[dict, Any, Any]]:
+    w = _WORKER
+    cfg = w["cfg"]
+    return list(_episode(cfg, w["day"], ep, span, w["env"], w["agent"], w["schedule"],
+                         cfg.steps_before(w["day"])))
+
+
+def _parallel_episodes(cfg, day, state: Path | None, eps_ranges, done_eps):
+    """Episodes run by `collect.workers` spawned processes, yielded in episode order.
+
+    At most two episodes per worker are in flight, so the parent holds a bounded number of frames.
+    """
+    import multiprocessing as mp
+
+    import torch
+
+    n = cfg.collect.workers
+    # Passive OpenMP waiting: N workers x the parent's thread count share the cores without spinning.
+    old = os.environ.get("OMP_WAIT_POLICY")
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        pool = mp.get_context("spawn").Pool(
+            n, initializer=_worker_init,
+            initargs=(cfg.to_dict(), day, str(state) if state else None, torch.get_num_threads()))
+    finally:
+        if old is None:
+            os.environ.pop("OMP_WAIT_POLICY", None)
+        else:
+            os.environ["OMP_WAIT_POLICY"] = old
+    try:
+        pending: deque = deque()
+        todo = iter(range(done_eps, len(eps_ranges)))
+        for ep in todo:
+            pending.append((ep, pool.apply_async(_worker_episode, (ep, eps_ranges[ep]))))
+            if len(pending) >= 2 * n:
+                break
+        while pending:
+            ep, res = pending.popleft()
+            steps = res.get()
+            nxt = next(todo, None)
+            if nxt is not None:
+                pending.append((nxt, pool.apply_async(_worker_episode, (nxt, eps_ranges[nxt]))))
+            yield ep, steps
+    finally:
+        pool.terminate()
+        pool.join()
 
 
 def summarize(log_path: Path) -> dict[str, Any]:
