@@ -8,12 +8,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+EVENTS = "events.jsonl"
 
-def append_event(run_dir: Path, event: str, **fields: Any) -> None:
-    """Append one JSON line and fsync it (a line is written whole with O_APPEND)."""
+
+def append_event(run_dir: Path, event: str, *, journal: str = EVENTS, **fields: Any) -> None:
+    """Append one JSON line and fsync it (with O_APPEND a line from any of several processes stays whole)."""
     rec = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "event": event, **fields}
     line = (json.dumps(rec, sort_keys=True) + "\n").encode()
-    fd = os.open(Path(run_dir) / "events.jsonl", os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    fd = os.open(Path(run_dir) / journal, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, line)
         os.fsync(fd)
@@ -21,9 +23,9 @@ def append_event(run_dir: Path, event: str, **fields: Any) -> None:
         os.close(fd)
 
 
-def read_events(run_dir: Path) -> list[dict[str, Any]]:
+def read_events(run_dir: Path, journal: str = EVENTS) -> list[dict[str, Any]]:
     """All complete events; a torn last line (a crash mid-write) is ignored."""
-    p = Path(run_dir) / "events.jsonl"
+    p = Path(run_dir) / journal
     if not p.exists():
         return []
     out = []

@@ -22,6 +22,7 @@ import yaml
 from mdarqn_cli import __version__
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
+from mdarqn_cli.protocol.events import read_events
 from mdarqn_cli.protocol.lock import CampaignLock, CampaignLocked
 from mdarqn_cli.protocol.rundir import STAGES
 from mdarqn_cli.sweep.local import default_workers, run_local
@@ -147,16 +148,7 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
 
 
 def read_sweep_events(out: Path) -> list[dict[str, Any]]:
-    p = Path(out) / EVENTS
-    if not p.is_file():
-        return []
-    events = []
-    for line in p.read_text().splitlines():
-        try:
-            events.append(json.loads(line))
-        except ValueError:
-            continue
-    return events
+    return read_events(Path(out), journal=EVENTS)
 
 
 def _attempts(out: Path, sweep_run: str) -> dict[str, int]:

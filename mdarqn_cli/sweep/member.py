@@ -7,7 +7,6 @@ what makes a retried member (its worker killed, the machine rebooted) pick up wh
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import time
@@ -20,19 +19,15 @@ from typing import Any
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+from mdarqn_cli.protocol.events import append_event  # noqa: E402
+
 KILL_ENV = "MDARQN_SWEEP_TEST_KILL"
 EVENTS = "sweep_events.jsonl"
 
 
 def append_sweep_event(out: str | Path, event: str, **fields: Any) -> None:
-    """One JSON line in `<out>/sweep_events.jsonl` (O_APPEND: lines from several workers stay whole)."""
-    rec = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "event": event, **fields}
-    fd = os.open(Path(out) / EVENTS, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, (json.dumps(rec, sort_keys=True) + "\n").encode())
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    """One JSON line in `<out>/sweep_events.jsonl` (lines from several workers stay whole)."""
+    append_event(Path(out), event, journal=EVENTS, **fields)
 
 
 class _KillOnce:
