@@ -44,7 +44,7 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     by = {(r["model"], r["precision"], r["reference"]): r["gflop_per_update"] for r in learner}
     assert math.isclose(by[("mdarqn", "fp32", False)], by[("mdarqn", "fp32", True)], rel_tol=0.02)
     assert {d["precision"] for d in data["decision"]} == {"fp32", "bf16"}
-    assert [c["workers"] for c in data["collect"]] == [1, 2]
+    assert [c["workers"] for c in data["collect"]] == [1, 1, 2]
     assert all(_positive(c["steps_per_s"]) for c in data["collect"])
     assert all(_positive(data["logs"][k]["mb_per_s"]) for k in ("write", "read"))
     assert data["logs"]["read"]["steps"] == data["logs"]["write"]["steps"]

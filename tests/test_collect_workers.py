@@ -41,7 +41,8 @@ def logs_after_two_days(base: Path, workers: int, crash_at: str | None = None) -
         assert r.returncode == -signal.SIGKILL, (r.returncode, r.stderr[-2000:])
         assert (run / "day_02" / "collect.partial").is_dir()
     for stage, day in (("collect", 1), ("augment", 1), ("learn", 1), ("update_target", 1), ("collect", 2)):
-        mdarqn("stage", "run", stage, "--day", str(day), "--run", str(run), "--quiet")
+        mdarqn("stage", "run", stage, "--day", str(day), "--run", str(run), "--quiet",
+               "--accept-code-change")  # other engineers edit the package while tests run
     return sha(run / "day_01/collect/interactions.mcap"), sha(run / "day_02/collect/interactions.mcap")
 
 

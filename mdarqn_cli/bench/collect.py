@@ -3,12 +3,15 @@
 Each worker builds the paper config's simulator and agent (fresh day-1 weights, the campaign's precision),
 runs one warm-up step, then `steps` timed steps of the real interaction loop (`protocol.interact`).
 Throughput with N workers is all timed steps over the span from the first start to the last end.
-Workers are spawned (FACTS.md: forked workers hang once the parent has a GL context).
+Workers are spawned (FACTS.md: forked workers hang once the parent has a GL context). `passive` sets
+OMP_WAIT_POLICY=PASSIVE in the workers, as the collect stage does for its workers: OpenMP threads that
+spin while waiting compete with the software renderer's threads for the two cores.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from typing import Any
 
@@ -39,14 +42,24 @@ def _worker(steps: int, seed: int, threads: int, keep: bool, out) -> None:
     out.put({"start": t0, "end": t1, "steps": n, "records": kept if keep else None})
 
 
-def collect_rate(workers: int, steps: int, threads: int = 1, keep: bool = False) -> dict[str, Any]:
+def collect_rate(workers: int, steps: int, threads: int = 1, keep: bool = False,
+                 passive: bool = False) -> dict[str, Any]:
     """Steps/s of `workers` spawned processes, each running `steps` timed steps; optionally the records."""
     ctx = mp.get_context("spawn")
+    old = os.environ.get("OMP_WAIT_POLICY")
+    if passive:
+        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
     q = ctx.Queue()
     procs = [ctx.Process(target=_worker, args=(steps, 1000 + w, threads, keep and w == 0, q))
              for w in range(workers)]
-    for p in procs:
-        p.start()
+    try:
+        for p in procs:
+            p.start()
+    finally:
+        if old is None:
+            os.environ.pop("OMP_WAIT_POLICY", None)
+        else:
+            os.environ["OMP_WAIT_POLICY"] = old
     results = [q.get() for _ in procs]
     for p in procs:
         p.join()
@@ -54,4 +67,4 @@ def collect_rate(workers: int, steps: int, threads: int = 1, keep: bool = False)
     total = sum(r["steps"] for r in results)
     records = next((r["records"] for r in results if r["records"] is not None), None)
     return {"workers": workers, "steps": total, "seconds": span, "steps_per_s": total / span,
-            "threads_per_worker": threads, "_records": records}
+            "threads_per_worker": threads, "omp_passive": passive, "_records": records}

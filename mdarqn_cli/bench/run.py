@@ -118,7 +118,7 @@ def projection(res: dict[str, Any]) -> dict[str, Any]:
             and r["precision"] == prec}["mdarqn"]
     steps = sum(cfg.collect.steps_per_day)
     days = len(cfg.collect.steps_per_day)
-    collect_best = max(res["collect"], key=lambda c: c["steps_per_s"])
+    collect_best = max((c for c in res["collect"] if c["as_collect_stage_runs"]), key=lambda c: c["steps_per_s"])
     sample_s = PAPER_MINIBATCH / res["replay"]["samples_per_s"]
     learn_day = PAPER_UPDATES_PER_DAY * (len(cfg.agent.streams) * rate["seconds_per_update"] + sample_s)
     dec = {d["precision"]: d for d in res["decision"]}[prec]["median_ms"] / 1e3
@@ -146,11 +146,17 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print) -> d
     progress("decision latency ...")
     res["decision"] = decision(sz)
     progress("collect ...")
-    one = collect_rate(1, sz["collect_steps"], threads=torch.get_num_threads(), keep=True)
-    many = collect_rate(sz["workers"], sz["collect_steps"], threads=1)
-    records = one.pop("_records")
-    many.pop("_records")
-    res["collect"] = [one, many]
+    # As the stage runs: 1 worker = in-process with torch's threads; N workers = the parent's thread count
+    # each (fp32 bits depend on it), OpenMP passive. The 1-thread row shows what the thread count costs.
+    threads = torch.get_num_threads()
+    rows = [collect_rate(1, sz["collect_steps"], threads=threads, keep=True),
+            collect_rate(1, sz["collect_steps"], threads=1),
+            collect_rate(sz["workers"], sz["collect_steps"], threads=threads, passive=True)]
+    records = rows[0]["_records"]
+    for r, as_stage in zip(rows, (True, threads == 1, True), strict=True):
+        r.pop("_records")
+        r["as_collect_stage_runs"] = as_stage
+    res["collect"] = rows
     with tempfile.TemporaryDirectory(prefix="mdarqn-bench-") as tmp:
         log = Path(tmp) / "bench.mcap"
         progress("logs ...")
@@ -182,7 +188,8 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
     for d in res["decision"]:
         rows.append((f"decision latency {d['precision']}", f"{d['median_ms']:.1f} ms median"))
     for c in res["collect"]:
-        rows.append((f"collect {c['workers']} worker(s)", f"{c['steps_per_s']:.2f} steps/s"))
+        rows.append((f"collect {c['workers']} worker(s), {c['threads_per_worker']} thread(s)"
+                     + (" omp passive" if c["omp_passive"] else ""), f"{c['steps_per_s']:.2f} steps/s"))
     w, r = res["logs"]["write"], res["logs"]["read"]
     rows.append(("MCAP write / read", f"{w['mb_per_s']:.0f} / {r['mb_per_s']:.0f} MB/s raw "
                  f"({w['file_mb'] / w['steps']:.2f} MB per step on disk)"))

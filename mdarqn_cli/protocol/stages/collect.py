@@ -158,15 +158,20 @@ def _worker_init(cfg_data: dict, day: int, state: str | None, threads: int) -> N
     from mdarqn_cli.config import from_dict
 
     torch.set_num_threads(threads)
-    cfg = from_dict(cfg_data)
-    _WORKER.update(cfg=cfg, day=day, env=_make_env(cfg, day),
-                   agent=load_agent(cfg, Path(state) if state else None),
-                   schedule=EpsilonSchedule(cfg.policy.epsilon_start, cfg.policy.epsilon_end,
-                                            cfg.policy.anneal_steps))
+    try:
+        cfg = from_dict(cfg_data)
+        _WORKER.update(cfg=cfg, day=day, env=_make_env(cfg, day),
+                       agent=load_agent(cfg, Path(state) if state else None),
+                       schedule=EpsilonSchedule(cfg.policy.epsilon_start, cfg.policy.epsilon_end,
+                                                cfg.policy.anneal_steps))
+    except Exception as e:  # noqa: BLE001 - a Pool respawns a worker whose initializer raises, forever
+        _WORKER["error"] = e
 
 
 def _worker_episode(ep: int, span: tuple[int, int]) -> list[tuple[dict, Any, Any]]:
     w = _WORKER
+    if "error" in w:
+        raise w["error"]
     cfg = w["cfg"]
     return list(_episode(cfg, w["day"], ep, span, w["env"], w["agent"], w["schedule"],
                          cfg.steps_before(w["day"])))
