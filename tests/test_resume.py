@@ -112,7 +112,7 @@ def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
 
 
 def test_fork_with_an_override_differs_from_its_day(twin, tmp_path):
-    fork = tmp_path / "fork"
+    fork = tmp_path / "smoke"
     mdarqn("campaign", "fork", str(twin), str(fork), "--from-day", "3", "--set", "learn.lr=0.01")
     mdarqn("stage", "run", "collect", "--day", "3", "--run", str(fork), "--quiet")
     # collect of day 3 acts with the parent's day-2 network: unchanged by a learning-rate override
