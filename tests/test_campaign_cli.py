@@ -87,3 +87,37 @@ def test_second_process_on_a_campaign_is_refused(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_recorded_campaign_replays_a_log_and_code_changes_are_refused(tmp_path):
+    """A campaign on --env recorded replays a sim log with its counterfactual rewards; a campaign frozen with
+    other code is refused with a line naming both fingerprints, and --accept-code-change goes on."""
+    sim = tmp_path / "sim"
+    assert mdarqn("campaign", "new", str(sim), "--config", str(SMOKE), "--set", "days=1").returncode == 0
+    r = mdarqn("stage", "run", "collect", "--day", "1", "--run", str(sim), "--quiet")
+    assert r.returncode == 0, r.stderr
+    log = sim / "day_01" / "collect" / "interactions.mcap"
+    rec = tmp_path / "rec"
+    r = mdarqn("campaign", "new", str(rec), "--config", str(SMOKE), "--set", "days=1", "--env", "recorded",
+               "--logs", str(log), "--seed", "5")
+    assert r.returncode == 0, r.stderr
+    r = mdarqn("stage", "run", "collect", "--day", "1", "--run", str(rec), "--quiet")
+    assert r.returncode == 0, r.stderr
+    from mdarqn_cli.data.logs import InteractionLogReader
+    src = InteractionLogReader(log).records()
+    got = InteractionLogReader(rec / "day_01" / "collect" / "interactions.mcap").records()
+    assert len(got) == len(src) == 12
+    for a, b in zip(src, got, strict=True):
+        # the recorded world pays what the logged state would have paid for the action taken now
+        assert b["reward"] == a["rewards"][b["action"]] and b["oracle"] == a["oracle"]
+        assert not b["logged_only"]
+    frozen = yaml.safe_load((rec / "campaign.yaml").read_text())
+    frozen["code_fingerprint"] = "0" * 64
+    (rec / "campaign.yaml").write_text(yaml.safe_dump(frozen))
+    r = mdarqn("campaign", "resume", "--run", str(rec))
+    assert r.returncode == 2 and "refused" in r.stderr and "000000000000" in r.stderr
+    assert "--accept-code-change" in r.stderr
+    r = mdarqn("stage", "run", "augment", "--day", "1", "--run", str(rec), "--accept-code-change", "--quiet")
+    assert r.returncode == 0, r.stderr
+    events = [json.loads(line)["event"] for line in (rec / "events.jsonl").read_text().splitlines()]
+    assert "code_change_accepted" in events
