@@ -74,6 +74,10 @@ class Campaign:
                             f"`mdarqn campaign resume --run {path}` or choose another name")
         if run.root.exists() and any(run.root.iterdir()):
             raise UserError(f"{run.root}: directory exists and is not empty")
+        if cfg.precision == "auto":  # frozen as what it means on this machine, so a resume elsewhere is honest
+            from mdarqn_cli.protocol.stages.common import resolved_precision
+
+            cfg.precision = resolved_precision(cfg)
         run.root.mkdir(parents=True, exist_ok=True)
         frozen = {"mdarqn_version": __version__, "git_commit": _git_commit(),
                   "code_fingerprint": code_fingerprint(),

@@ -12,8 +12,12 @@ to that count and goes on with the next episode.
 Worker processes (`collect.workers` > 1): since episodes are independent, spawned workers (FACTS.md: a
 fork after a GL context hangs) each build the environment and the agent from the frozen config and
 yesterday's state file and run whole episodes; the parent writes them to the log in episode order with
-the same checkpoint per episode, so the log is byte-identical for any worker count. Workers run torch
-with the parent's thread count because fp32 results depend on it in the last bits.
+the same checkpoint per episode, so the log is byte-identical for any worker count.
+
+The policy runs on one torch thread (`COLLECT_THREADS`) in every path, restored afterwards: fp32 results
+depend on the thread count in the last bits, so serial and worker runs must agree on it, and a second
+OpenMP thread competing with the software renderer's threads made a step 10x slower on this 2-core
+machine (`mdarqn bench`: 2.3 against 24 steps/s).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import json
 import os
 from collections import Counter, deque
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +39,7 @@ from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_age
 from mdarqn_cli.seeding import int_seed_for, rng_for
 
 NAME = "collect"
+COLLECT_THREADS = 1
 FORMAT = 1
 LOG = "interactions.mcap"
 CHECKPOINT = "checkpoint.json"
@@ -74,7 +80,7 @@ def run(ctx) -> dict[str, Any]:
     else:
         writer = InteractionLogWriter(log_path, metadata)
     t0 = cfg.steps_before(day)
-    with ctx.progress(f"day {day} collect", total=cfg.steps_on(day),
+    with _torch_threads(COLLECT_THREADS), ctx.progress(f"day {day} collect", total=cfg.steps_on(day),
                       completed=eps_ranges[done_eps - 1][1] if done_eps else 0) as bar:
         if cfg.collect.workers > 1 and len(eps_ranges) - done_eps > 1:
             state = ctx.input("learn") / AGENT_STATE if day > 1 else None
@@ -95,6 +101,18 @@ def run(ctx) -> dict[str, Any]:
     write_json(work / "summary.json", summary)
     return {k: summary[k] for k in ("steps", "actions", "handshake_success", "handshake_failure",
                                      "greedy_share", "reward_sum")}
+
+
+@contextmanager
+def _torch_threads(n: int) -> Iterator[None]:
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def _make_env(cfg: CampaignConfig, day: int):
@@ -184,16 +202,15 @@ def _parallel_episodes(cfg, day, state: Path | None, eps_ranges, done_eps):
     """
     import multiprocessing as mp
 
-    import torch
 
     n = cfg.collect.workers
-    # Passive OpenMP waiting: N workers x the parent's thread count share the cores without spinning.
+    # Passive OpenMP waiting: threads that spin compete with the renderer's for the cores.
     old = os.environ.get("OMP_WAIT_POLICY")
     os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
     try:
         pool = mp.get_context("spawn").Pool(
             n, initializer=_worker_init,
-            initargs=(cfg.to_dict(), day, str(state) if state else None, torch.get_num_threads()))
+            initargs=(cfg.to_dict(), day, str(state) if state else None, COLLECT_THREADS))
     finally:
         if old is None:
             os.environ.pop("OMP_WAIT_POLICY", None)

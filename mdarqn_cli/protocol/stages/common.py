@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HEIGHT, WIDTH
@@ -26,10 +23,11 @@ def resolved_precision(cfg: CampaignConfig) -> str:
     """`auto` is bf16 where the processor has bf16 matrix units, fp32 otherwise (issue 6)."""
     if cfg.precision != "auto":
         return cfg.precision
-    import torch
+    if cfg.device.startswith("cuda"):
+        import torch
 
-    cap = torch.backends.cpu.get_cpu_capability() if cfg.device == "cpu" else "cuda"
-    return "bf16" if cap in ("AVX512", "AMX", "cuda") and _has_bf16_units() else "fp32"
+        return "bf16" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if _has_bf16_units() else "fp32"
 
 
 def _has_bf16_units() -> bool:
@@ -110,13 +108,3 @@ def steering_maps(attention: dict[str, Any] | None, stream: str):
     if attention.get(stream) is not None:
         return attention[stream]
     return next((a for a in attention.values() if a is not None), None)
-
-
-def rng_state_json(rng: np.random.Generator) -> str:
-    return json.dumps(rng.bit_generator.state)
-
-
-def rng_from_json(text: str) -> np.random.Generator:
-    bg = np.random.PCG64()
-    bg.state = json.loads(text)
-    return np.random.Generator(bg)
