@@ -83,16 +83,20 @@ def decision(sz: dict[str, int]) -> list[dict[str, Any]]:
     obs = {"gray": rng.integers(0, 256, (8, 240, 320), dtype=np.uint8),
            "depth": rng.integers(0, 5000, (8, 240, 320), dtype=np.uint16)}
     out = []
-    for prec in ("fp32", "bf16"):
-        agent = DualStreamAgent(precision=prec)
-        agent.act(obs, 0.0, rng)
-        times = []
-        for _ in range(sz["decisions"]):
-            t0 = time.perf_counter()
+    default = torch.get_num_threads()
+    for threads in sorted({1, default}):
+        torch.set_num_threads(threads)
+        for prec in ("fp32", "bf16"):
+            agent = DualStreamAgent(precision=prec)
             agent.act(obs, 0.0, rng)
-            times.append(time.perf_counter() - t0)
-        out.append({"precision": prec, "median_ms": statistics.median(times) * 1e3,
-                    "best_ms": min(times) * 1e3, "decisions": len(times)})
+            times = []
+            for _ in range(sz["decisions"]):
+                t0 = time.perf_counter()
+                agent.act(obs, 0.0, rng)
+                times.append(time.perf_counter() - t0)
+            out.append({"precision": prec, "threads": threads, "median_ms": statistics.median(times) * 1e3,
+                        "best_ms": min(times) * 1e3, "decisions": len(times)})
+    torch.set_num_threads(default)
     return out
 
 
@@ -121,7 +125,7 @@ def projection(res: dict[str, Any]) -> dict[str, Any]:
     collect_best = max((c for c in res["collect"] if c["as_collect_stage_runs"]), key=lambda c: c["steps_per_s"])
     sample_s = PAPER_MINIBATCH / res["replay"]["samples_per_s"]
     learn_day = PAPER_UPDATES_PER_DAY * (len(cfg.agent.streams) * rate["seconds_per_update"] + sample_s)
-    dec = {d["precision"]: d for d in res["decision"]}[prec]["median_ms"] / 1e3
+    dec = min(d["median_ms"] for d in res["decision"] if d["precision"] == prec) / 1e3
     collect_total = steps / collect_best["steps_per_s"]
     evaluate_total = days * PAPER_EVAL_DECISIONS * dec
     total = collect_total + days * learn_day + evaluate_total
@@ -146,14 +150,16 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print) -> d
     progress("decision latency ...")
     res["decision"] = decision(sz)
     progress("collect ...")
-    # As the stage runs: 1 worker = in-process with torch's threads; N workers = the parent's thread count
-    # each (fp32 bits depend on it), OpenMP passive. The 1-thread row shows what the thread count costs.
+    # The stage runs the policy on COLLECT_THREADS torch threads, serial or in N workers (OpenMP passive);
+    # the first row, torch's default thread count in one process, is how collect ran before.
+    from mdarqn_cli.protocol.stages.collect import COLLECT_THREADS
+
     threads = torch.get_num_threads()
     rows = [collect_rate(1, sz["collect_steps"], threads=threads, keep=True),
-            collect_rate(1, sz["collect_steps"], threads=1),
-            collect_rate(sz["workers"], sz["collect_steps"], threads=threads, passive=True)]
+            collect_rate(1, sz["collect_steps"], threads=COLLECT_THREADS),
+            collect_rate(sz["workers"], sz["collect_steps"], threads=COLLECT_THREADS, passive=True)]
     records = rows[0]["_records"]
-    for r, as_stage in zip(rows, (True, threads == 1, True), strict=True):
+    for r, as_stage in zip(rows, (threads == COLLECT_THREADS, True, True), strict=True):
         r.pop("_records")
         r["as_collect_stage_runs"] = as_stage
     res["collect"] = rows
@@ -186,7 +192,8 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
         rows.append((name, f"{r['updates_per_s']:.3f} upd/s, {r['samples_per_s']:.1f} samples/s, "
                            f"MFU {r['mfu'] * 100:.1f}%{extra}"))
     for d in res["decision"]:
-        rows.append((f"decision latency {d['precision']}", f"{d['median_ms']:.1f} ms median"))
+        rows.append((f"decision latency {d['precision']}, {d['threads']} thread(s)",
+                     f"{d['median_ms']:.1f} ms median"))
     for c in res["collect"]:
         rows.append((f"collect {c['workers']} worker(s), {c['threads_per_worker']} thread(s)"
                      + (" omp passive" if c["omp_passive"] else ""), f"{c['steps_per_s']:.2f} steps/s"))
