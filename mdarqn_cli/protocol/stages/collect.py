@@ -15,9 +15,10 @@ yesterday's state file and run whole episodes; the parent writes them to the log
 the same checkpoint per episode, so the log is byte-identical for any worker count.
 
 The policy runs on one torch thread (`COLLECT_THREADS`) in every path, restored afterwards: fp32 results
-depend on the thread count in the last bits, so serial and worker runs must agree on it, and a second
-OpenMP thread competing with the software renderer's threads made a step 10x slower on this 2-core
-machine (`mdarqn bench`: 2.3 against 24 steps/s).
+depend on the thread count in the last bits, so serial and worker runs must agree on it, and one thread
+per worker process is what fills the cores. (`mdarqn bench` on this 2-core machine: 2 workers x 1 thread
+37.8 steps/s; 1 process 17.1 with 2 threads, 9.9 with 1 when the machine is quiet, but 2.3 against 24
+with other jobs running, where a spinning second OpenMP thread fights the software renderer.)
 """
 
 from __future__ import annotations
