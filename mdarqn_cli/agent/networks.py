@@ -123,11 +123,15 @@ class MDARQNStream(nn.Module):
         h = a.new_zeros(b, HIDDEN, dtype=torch.float32)
         c = a.new_zeros(b, HIDDEN, dtype=torch.float32)
         qs, betas = [], []
+        # unbind, not a[:, step]: the backward of 8 selects fills and adds 8 full-size zero gradients of
+        # a and of wa (about a fifth of a bf16 update); unbind's backward stacks the 8 slices once.
+        a_t = a.unbind(1)
+        wa_t = wa.unbind(1) if wa is not None else None
         for step in range(t):
             if self.attention is not None:
-                z, beta = self.attention(a[:, step], wa[:, step], h)
+                z, beta = self.attention(a_t[step], wa_t[step], h)
             else:
-                z = a[:, step].mean(dim=1)
+                z = a_t[step].mean(dim=1)
                 beta = torch.full((b, GRID * GRID), 1.0 / (GRID * GRID), dtype=torch.float32, device=x.device)
             h, c = self.lstm(z, h, c)
             qs.append(self.q_head(torch.relu(h) if self.q_head_relu else h))
