@@ -1,18 +1,19 @@
-# All 14 days of the protocol, scaled down so that `make demo` ends in a few minutes on 2 cores.
+# All 14 days of the protocol, scaled down so that `make demo` ends in a few minutes on 2 cores:
+# 30 steps a day, 4 updates a day per stream on minibatches of 8, a 48-step test set.
 base: paper.yaml
-precision: fp32
+precision: auto          # bf16 where the processor has it (frozen at `campaign new`)
 learn:
-  replay_capacity: 600
-  mini_buffer: 64
+  replay_capacity: 420
+  mini_buffer: 32
   passes: 1
-  minibatch: 16
+  minibatch: 8
   checkpoint_every: 2
 policy:
-  anneal_steps: 560      # the same shape of schedule over the scaled-down campaign
+  anneal_steps: 840      # the paper anneals over about twice its 13,931 steps: the same shape here
 collect:
-  steps_per_day: [40]
-  episode_steps: 20
+  steps_per_day: [30]
+  episode_steps: 15
 evaluate:
-  test_steps: 80
-  live_steps: 20
+  test_steps: 48
+  live_steps: 15
   overlays: 4
