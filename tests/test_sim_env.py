@@ -280,3 +280,27 @@ def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
     near.shook, near.heading = False, 0.0  # turned away: no handshake
     assert task.success_probability(cfg, near) == 0.0
     assert task.success_probability(cfg, None) == 0.0
+
+
+def test_a_seeded_scene_does_not_remember_the_scenes_before_it():
+    """Episodes are independent (exact resume, collect workers): a seeded reset after a long run in the same
+    world gives what the same seed gives in a fresh world, step after step."""
+    actions = [1, 2, 3, 0, 2, 1] * 5
+    used = SocialInteractionEnv(SimConfig(), render=False)
+    used.reset(seed=11)
+    for a in actions * 3:
+        used.step(a)
+    fresh = SocialInteractionEnv(SimConfig(), render=False)
+    got = [_run_world(used, 22, actions), _run_world(fresh, 22, actions)]
+    assert got[0] == got[1]
+    used.close()
+    fresh.close()
+
+
+def _run_world(env: SocialInteractionEnv, seed: int, actions: list[int]) -> list:
+    _, info = env.reset(seed=seed)
+    out = [(info["oracle"], info["rewards"])]
+    for a in actions:
+        _, r, _, _, info = env.step(a)
+        out.append((r, info["oracle"], info["rewards"], [round(p.pos[0], 9) for p in env.crowd.people]))
+    return out

@@ -11,7 +11,7 @@ out when ready to shake hands, arms up to the face for a photo, a wave back, ges
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -94,8 +94,10 @@ class Crowd:
         self.layout = layout
         self._boxes = np.array([(b.x - b.hx, b.x + b.hx, b.y - b.hy, b.y + b.hy) for b in layout.furniture]
                                or np.zeros((0, 4)))
-        for p in self.people:
-            p.active = False
+        for p in self.people:  # every slot back to its defaults: a scene depends only on its own seed
+            fresh = Person(slot=p.slot)
+            for f in fields(Person):
+                setattr(p, f.name, getattr(fresh, f.name))
         self.time = 0.0
         n = int(rng.integers(0, self.cfg.max_people + 1))
         mix = np.array([0.35, 0.15, 0.2, 0.1, 0.2])

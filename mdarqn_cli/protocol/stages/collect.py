@@ -130,30 +130,12 @@ def _episode(cfg, day, ep, span, env, agent, schedule, t0) -> Iterator[tuple[dic
 
     rng = rng_for(cfg.seed, day, NAME, ep)
     if cfg.env.kind == "sim":
-        _forget_people(env)
         obs, info = env.reset(seed=int_seed_for(cfg.seed, day, NAME, 1_000_000 + ep))
     else:  # a recorded world is positioned, not seeded
         obs, info = env.reset(options={"start": span[0]})
     for rec in interact(cfg, env, agent, rng, range(*span), lambda t: schedule(t0 + t), obs, info):
         frames = rec.pop("_obs")
         yield {"day": day, "episode": ep, **rec}, frames.get("gray"), frames.get("depth")
-
-
-def _forget_people(env) -> None:
-    """Return every person slot of the simulated crowd to its defaults before a seeded reset.
-
-    `Crowd._new_person` leaves a slot's previous occupant's patience and goal in place, so an episode run
-    after another differs from the same episode in a fresh world (a resume, a worker). Until the simulator
-    resets them itself, the episode boundary does it here: then an episode depends only on its seeds.
-    """
-    from dataclasses import fields
-
-    from mdarqn_cli.envs.sim.people import Person
-
-    for p in getattr(getattr(env, "crowd", None), "people", ()):
-        fresh = Person(slot=p.slot)
-        for f in fields(Person):
-            setattr(p, f.name, getattr(fresh, f.name))
 
 
 def _serial_episodes(cfg, day, agent, schedule, eps_ranges, done_eps, t0):
