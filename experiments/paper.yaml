@@ -30,6 +30,7 @@ reward:
 collect:
   steps_per_day: [2009, 2009, 620, 2009, 2009, 809, 583, 1105, 100, 422, 192, 46, 1009, 1009]
   episode_steps: 50
+  workers: 2           # rendering processes (the log is byte-identical for any count); 2,009 steps in ~1 min here
 evaluate:
   test_steps: 560
   live_steps: 200
