@@ -13,6 +13,7 @@ policy:
 collect:
   steps_per_day: [30]
   episode_steps: 15
+  workers: 1   # the days are short: worker start-up would cost more than it saves
 evaluate:
   test_steps: 48
   live_steps: 15

@@ -13,6 +13,7 @@ policy:
 collect:
   steps_per_day: [12]
   episode_steps: 4
+  workers: 1
 evaluate:
   test_steps: 8
   live_steps: 4
