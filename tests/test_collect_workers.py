@@ -4,28 +4,11 @@ for any worker count, and a kill inside a parallel collect resumes to the same b
 from __future__ import annotations
 
 import hashlib
-import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ROOT / "experiments" / "smoke.yaml"
-
-
-def mdarqn(*args: str, crash_at: str | None = None, check: bool = True) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MUJOCO_GL": "egl"}
-    env.pop("MDARQN_CRASH_AT", None)
-    if crash_at:
-        env["MDARQN_CRASH_AT"] = crash_at
-    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, env=env,
-                       cwd=ROOT, timeout=600)
-    if check:
-        assert r.returncode == 0, r.stderr[-3000:]
-    return r
+from cli import SMOKE, mdarqn
 
 
 def sha(p: Path) -> str:

@@ -1,0 +1,30 @@
+"""Running the real `mdarqn` command in a subprocess, and hashing what a campaign wrote (shared by tests)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.yaml"
+NOT_DETERMINISTIC = {"campaign.yaml", "events.jsonl", "lock"}  # wall-clock times, pids by design
+
+
+def mdarqn(*args: str, crash_at: str | None = None, check: bool = True) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    env.pop("MDARQN_CRASH_AT", None)
+    if crash_at:
+        env["MDARQN_CRASH_AT"] = crash_at
+    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, env=env,
+                       cwd=ROOT, timeout=600)
+    if check:
+        assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def hashes(run: Path) -> dict[str, str]:
+    return {p.relative_to(run).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(run.rglob("*")) if p.is_file() and p.name not in NOT_DETERMINISTIC}
