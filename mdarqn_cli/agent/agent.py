@@ -138,6 +138,14 @@ class DualStreamAgent:
             raise ValueError(f"update: batches for {sorted(batches)}, agent streams {list(self.streams)}")
         return {s: self.learners[s].update(batches[s]) for s in self.streams}
 
+    @property
+    def gamma(self) -> float:
+        return float(self.config["gamma"])
+
+    def target_max_q(self, stream: str, s_next: torch.Tensor) -> torch.Tensor:
+        """max_a' Q_target,t(s', a') [B, T] of one stream (see StreamLearner.target_max_q)."""
+        return self.learners[stream].target_max_q(s_next)
+
     def sync_target(self) -> None:
         """Copy online -> target in every stream (the update_target stage, once per day)."""
         for learner in self.learners.values():

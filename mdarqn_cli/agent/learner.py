@@ -101,21 +101,38 @@ class StreamLearner:
         """Copy the online weights into the target network (the update_target stage)."""
         self.target.load_state_dict(self.online.state_dict())
 
-    def td_target(self, r: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
-        """y [B, T] = r + gamma * max_a' Q_target,t(s', a') at every time step t of the target network."""
-        with torch.no_grad(), self.autocast():
-            q_next = self.target(s_next).q.float()
-        return r.float().unsqueeze(1) + self.gamma * q_next.max(dim=-1).values
+    @torch.no_grad()
+    def target_max_q(self, s_next: torch.Tensor) -> torch.Tensor:
+        """max_a' Q_target,t(s', a') [B, T] (float32) at every time step t of the target network.
+
+        The target network changes only at `sync_target` (once per day), so a caller may keep these values
+        per experience and pass them back as the batch's "q_next_max" (the learn stage does).
+        """
+        with self.autocast():
+            q_next = self.target(s_next.to(self.device)).q.float()
+        return q_next.max(dim=-1).values
+
+    def td_target(self, r: torch.Tensor, s_next: torch.Tensor | None = None,
+                  q_next_max: torch.Tensor | None = None) -> torch.Tensor:
+        """y [B, T] = r + gamma * max_a' Q_target,t(s', a'), from s' or from given max_a' Q_target values."""
+        if q_next_max is None:
+            if s_next is None:
+                raise ValueError("td_target needs s_next or q_next_max")
+            q_next_max = self.target_max_q(s_next)
+        return r.float().unsqueeze(1) + self.gamma * q_next_max.to(self.device, torch.float32)
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One minibatch update; batch: "s", "s_next" float [B, 8, 198, 198], "a" int64 [B], "r" float [B].
+
+        Instead of "s_next" the batch may carry "q_next_max" [B, T]: `target_max_q` of the same s', computed
+        earlier with the same target weights (the learn stage's per-experience cache). With gamma = 0
+        neither is needed.
 
         Returns td_loss (the summed Huber loss minimised), mean_abs_td (|delta| averaged over the terms),
         clipped_fraction (terms with |delta| > 1), mean_max_q (max_a Q(s, a) at step 8, batch mean) and
         grad_clamped_fraction (gradient entries clamped to +-grad_clip).
         """
         s = batch["s"].to(self.device)
-        s_next = batch["s_next"].to(self.device)
         a = batch["a"].to(self.device, torch.int64)
         r = batch["r"].to(self.device, torch.float32)
         self.online.train()
@@ -123,7 +140,10 @@ class StreamLearner:
             q = self.online(s).q.float()  # [B, T, 4]
         q_sa = q.gather(-1, a.view(-1, 1, 1).expand(-1, q.shape[1], 1)).squeeze(-1)  # [B, T]
         # With gamma = 0 the target network's term vanishes: skip its forward pass.
-        y = self.td_target(r, s_next) if self.gamma > 0 else r.float().unsqueeze(1).expand_as(q_sa)
+        if self.gamma > 0:
+            y = self.td_target(r, batch.get("s_next"), batch.get("q_next_max"))
+        else:
+            y = r.float().unsqueeze(1).expand_as(q_sa)
         if self.loss_steps == "last":
             q_sa, y = q_sa[:, -1:], y[:, -1:]
         delta = q_sa - y

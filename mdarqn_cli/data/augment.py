@@ -110,5 +110,17 @@ def to_network_input(frames: np.ndarray, modality: str, depth_max_mm: int) -> np
         return frames.astype(np.float32) * np.float32(1.0 / 255.0)
     if modality == "depth":
         d = np.minimum(frames, depth_max_mm).astype(np.float32)
-        return d * np.float32(1.0 / depth_max_mm)
+        d *= np.float32(1.0 / depth_max_mm)  # in place: a third pass over the batch costs ~2x (bench)
+        return d
     raise ValueError(f"unknown modality {modality!r}")
+
+
+def scale_into(out: np.ndarray, frames: np.ndarray, modality: str, depth_max_mm: int) -> None:
+    """`out[...] = to_network_input(frames, ...)` without temporaries: the same float32 values, written
+    straight into `out` (float32, frames' shape). Grey: v * (1/255); depth: min(d, max) * (1/max)."""
+    if modality == "gray":
+        np.multiply(frames, np.float32(1.0 / 255.0), out=out, dtype=np.float32)
+    elif modality == "depth":
+        np.multiply(np.minimum(frames, depth_max_mm), np.float32(1.0 / depth_max_mm), out=out, dtype=np.float32)
+    else:
+        raise ValueError(f"unknown modality {modality!r}")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mdarqn_cli.constants import CROP, MODALITIES
-from mdarqn_cli.data.augment import AugmentationPlan, apply_crop
+from mdarqn_cli.data.augment import AugmentationPlan, apply_crop, scale_into
 from mdarqn_cli.data.logs import InteractionLogReader
 from mdarqn_cli.errors import DataError
 
@@ -125,9 +125,17 @@ class ReplayMemory:
             self._cache.popitem(last=False)
         return frames
 
-    def batch(self, rows: np.ndarray, modalities: tuple[str, ...] = MODALITIES) -> dict[str, np.ndarray]:
+    def batch(self, rows: np.ndarray, modalities: tuple[str, ...] = MODALITIES,
+              parts: tuple[str, ...] = ("s", "s_next"), depth_max_mm: int | None = None) -> dict[str, np.ndarray]:
         """Minibatch (s, a, r, s') for `rows`: raw [B, 8, 198, 198] crops, one box and mirror per row
-        applied to s and s' alike (paper V-E), "a" int64 [B], "r" float32 [B]."""
+        applied to s and s' alike (paper V-E), "a" int64 [B], "r" float32 [B].
+
+        `parts` picks which states to decode: the learn stage asks for s' only for experiences whose
+        target values it has not computed yet (decoding is most of the sampler's cost). With
+        `depth_max_mm` the states come as float32 network input instead (`augment.to_network_input`'s
+        values), cut, scaled and converted in one pass per frame."""
+        if not set(parts) <= {"s", "s_next"}:
+            raise ValueError(f"parts must be among ('s', 's_next'), got {parts}")
         info = self.rows(rows)
         logs, steps = info["log"], info["step"]
         recs = [self._records[k][i] for k, i in zip(logs, steps, strict=True)]
@@ -137,14 +145,23 @@ class ReplayMemory:
         for m in modalities:
             if m not in MODALITIES:
                 raise ValueError(f"unknown modality {m!r}")
-            for key, shift in ((f"s_{m}", 0), (f"s_next_{m}", 1)):
-                out[key] = batch = None
-                for b, (k, i) in enumerate(zip(logs, steps, strict=True)):
+        # Row by row, each step's modalities one after the other: a step's grey and depth frames share the
+        # log's chunks, so the reader decompresses each chunk once (modality by modality, twice: bench).
+        for b, (k, i) in enumerate(zip(logs, steps, strict=True)):
+            for part, shift in (("s", 0), ("s_next", 1)):
+                if part not in parts:
+                    continue
+                for m in modalities:
                     frames = self._frames(int(k), int(i) + shift, m)
-                    if batch is None:  # each crop is cut straight from the cached frames (as crop_batch does)
-                        batch = np.empty((len(steps), *frames.shape[:-2], CROP, CROP), frames.dtype)
-                    batch[b] = apply_crop(frames, int(x0[b]), int(y0[b]), bool(mirror[b]))
-                out[key] = batch
+                    key = f"{part}_{m}"
+                    if key not in out:  # each crop is cut straight from the cached frames (as crop_batch does)
+                        dtype = frames.dtype if depth_max_mm is None else np.float32
+                        out[key] = np.empty((len(steps), *frames.shape[:-2], CROP, CROP), dtype)
+                    crop = apply_crop(frames, int(x0[b]), int(y0[b]), bool(mirror[b]))
+                    if depth_max_mm is None:
+                        out[key][b] = crop
+                    else:
+                        scale_into(out[key][b], crop, m, depth_max_mm)
         return out
 
     def close(self) -> None:

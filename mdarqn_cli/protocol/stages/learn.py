@@ -5,9 +5,15 @@
 10 x 2000 / 25 = 800 updates per stream per day at paper scale. Each stream learns from its own modality
 with the same sampled experiences.
 
+The bootstrap term max_a' Q_target,t(s', a') of a sampled experience is computed the first time that
+experience is drawn and kept (`TargetCache`): the target network is fixed for the whole stage (it changes
+only in update_target), so this is the same y as recomputing it every time, while a paper-scale day
+(20,000 draws over about 7,500 memory rows) runs about a third of the target forward passes and decodes s'
+only for those (issue 6).
+
 In-stage checkpoint every `learn.checkpoint_every` updates: one safetensors file holding the agent (online,
-target, optimizer), the update counter, the current mini buffer, the generator state and the length of
-metrics.jsonl, replaced atomically, so a resume continues bit-exactly.
+target, optimizer), the update counter, the current mini buffer, the generator state, the target cache and
+the length of metrics.jsonl, replaced atomically, so a resume continues bit-exactly.
 """
 
 from __future__ import annotations
@@ -56,8 +62,80 @@ def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
     return out
 
 
+class TargetCache:
+    """max_a' Q_target,t(s', a') [T] per replay-memory row and stream, filled as rows are first sampled.
+
+    Valid for one learn stage: the memory's rows and the target weights do not change within it.
+    """
+
+    def __init__(self, n_rows: int, streams: list[str]) -> None:
+        self.known = np.zeros(int(n_rows), dtype=bool)
+        self.values: dict[str, np.ndarray | None] = {m: None for m in streams}
+
+    def missing(self, rows: np.ndarray) -> np.ndarray:
+        """The distinct rows among `rows` with no values yet, ascending."""
+        rows = np.unique(np.asarray(rows, dtype=np.int64))
+        return rows[~self.known[rows]]
+
+    def fill(self, rows: np.ndarray, stream: str, values: np.ndarray) -> None:
+        if self.values[stream] is None:
+            self.values[stream] = np.zeros((self.known.shape[0], values.shape[1]), dtype=np.float32)
+        self.values[stream][rows] = values
+
+    def mark(self, rows: np.ndarray) -> None:
+        self.known[rows] = True
+
+    def get(self, stream: str, rows: np.ndarray) -> np.ndarray:
+        values = self.values[stream]
+        if values is None or not self.known[rows].all():
+            raise RuntimeError("target cache: rows without values")  # a programming error, never the user's
+        return values[rows]
+
+    def tensors(self) -> dict[str, Any]:
+        import torch
+
+        out = {"target.known": torch.from_numpy(self.known.astype(np.uint8))}
+        out.update({f"target.{m}": torch.from_numpy(v) for m, v in self.values.items() if v is not None})
+        return out
+
+    def load(self, tensors: dict[str, Any]) -> None:
+        """Restore `tensors()`; ValueError when they do not fit this memory (the checkpoint is not this day's)."""
+        known = tensors.get("target.known")
+        if known is None or tuple(known.shape) != self.known.shape:
+            raise ValueError("target cache does not match the replay memory")
+        self.known = known.numpy().astype(bool)
+        for m in self.values:
+            v = tensors.get(f"target.{m}")
+            self.values[m] = None if v is None else v.numpy().copy()
+            if self.known.any() and self.values[m] is None:
+                raise ValueError(f"target cache holds no values for stream {m!r}")
+
+
+def minibatch(memory, agent, cache: TargetCache, rows: np.ndarray, streams: list[str],
+              depth_max_mm: int) -> dict[str, dict]:
+    """The update's batch per stream: s decoded for every row, max_a' Q_target(s') from the cache, which
+    first computes it (one target forward over the rows it lacks, their s' decoded) when needed."""
+    import torch
+
+    raw = memory.batch(rows, tuple(streams), parts=("s",), depth_max_mm=depth_max_mm)
+    a = torch.from_numpy(raw["a"])
+    r = torch.from_numpy(raw["r"])
+    out = {m: {"s": torch.from_numpy(raw[f"s_{m}"]), "a": a, "r": r} for m in streams}
+    if agent.gamma == 0:  # y = r: no bootstrap term to compute
+        return out
+    need = cache.missing(rows)
+    if need.size:
+        nxt = memory.batch(need, tuple(streams), parts=("s_next",), depth_max_mm=depth_max_mm)
+        for m in streams:
+            cache.fill(need, m, agent.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).cpu().numpy())
+        cache.mark(need)
+    for m in streams:
+        out[m]["q_next_max"] = torch.from_numpy(cache.get(m, rows))
+    return out
+
+
 def _checkpoint(path: Path, agent, updates: int, rows: np.ndarray, rng: np.random.Generator,
-                metrics_len: int) -> None:
+                metrics_len: int, cache: TargetCache) -> None:
     import torch
     from safetensors.torch import save_file
 
@@ -68,6 +146,7 @@ def _checkpoint(path: Path, agent, updates: int, rows: np.ndarray, rng: np.rando
         "progress.rows": torch.from_numpy(rows.astype(np.int64)),
         "progress.rng": torch.from_numpy(rng_bytes),
         "progress.metrics_len": torch.tensor([metrics_len], dtype=torch.int64),
+        **{f"progress.{k}": v for k, v in cache.tensors().items()},
     })
     tmp = path.with_name("." + path.name + ".tmp")
     save_file(tensors, str(tmp))
@@ -76,11 +155,12 @@ def _checkpoint(path: Path, agent, updates: int, rows: np.ndarray, rng: np.rando
     os.replace(tmp, path)
 
 
-def _restore(path: Path, agent) -> tuple[int, np.ndarray, np.random.Generator, int]:
+def _restore(path: Path, agent, cache: TargetCache) -> tuple[int, np.ndarray, np.random.Generator, int]:
     from safetensors.torch import load_file
 
     t = load_file(str(path))
     agent.load_full_state({k[len("agent."):]: v for k, v in t.items() if k.startswith("agent.")})
+    cache.load({k[len("progress."):]: v for k, v in t.items() if k.startswith("progress.target.")})
     bg = np.random.PCG64()
     bg.state = json.loads(bytes(t["progress.rng"].numpy()).decode())
     return (int(t["progress.updates"][0]), t["progress.rows"].numpy().copy(), np.random.Generator(bg),
@@ -100,7 +180,7 @@ def build_memory(ctx):
 
 
 def to_stream_batches(raw: dict[str, np.ndarray], streams: list[str], depth_max_mm: int) -> dict[str, dict]:
-    """Replay batch (raw crops) -> one scaled tensor batch per stream (the same experiences)."""
+    """Replay batch (raw crops of s and s') -> one scaled tensor batch per stream (the same experiences)."""
     import torch
 
     from mdarqn_cli.data.augment import to_network_input
@@ -113,6 +193,9 @@ def to_stream_batches(raw: dict[str, np.ndarray], streams: list[str], depth_max_
 
 
 def run(ctx) -> dict[str, Any]:
+    from mdarqn_cli.allocator import tune_allocator
+
+    tune_allocator()
     cfg, work = ctx.cfg, ctx.work
     lc = cfg.learn
     streams = list(cfg.agent.streams)
@@ -121,8 +204,9 @@ def run(ctx) -> dict[str, Any]:
     per_pass = max(1, lc.mini_buffer // lc.minibatch)
     total = lc.passes * per_pass
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
+    cache = TargetCache(len(memory), streams)
     if ckpt.exists():
-        updates, rows, rng, metrics_len = _restore(ckpt, agent)
+        updates, rows, rng, metrics_len = _restore(ckpt, agent, cache)
         with open(metrics_path, "r+b") as f:
             f.truncate(metrics_len)
     else:
@@ -135,8 +219,8 @@ def run(ctx) -> dict[str, Any]:
             k = updates % per_pass
             if k == 0:
                 rows = memory.sample(lc.mini_buffer, rng)
-            batch = to_stream_batches(memory.batch(rows[k * lc.minibatch:(k + 1) * lc.minibatch], streams),
-                                      streams, cfg.depth_max_mm)
+            batch = minibatch(memory, agent, cache, rows[k * lc.minibatch:(k + 1) * lc.minibatch], streams,
+                              cfg.depth_max_mm)
             out = agent.update(batch)
             updates += 1
             line = {"update": updates, **{m: {"td_loss": float(out[m]["td_loss"]),
@@ -147,7 +231,7 @@ def run(ctx) -> dict[str, Any]:
             if updates % lc.checkpoint_every == 0 and updates < total:
                 mf.flush()
                 os.fsync(mf.fileno())
-                _checkpoint(ckpt, agent, updates, rows, rng, mf.tell())
+                _checkpoint(ckpt, agent, updates, rows, rng, mf.tell(), cache)
                 crash_point(NAME, ctx.day)
     from mdarqn_cli.protocol.stages.common import save_agent_state
 
@@ -160,6 +244,6 @@ def run(ctx) -> dict[str, Any]:
         for m in streams:
             sums[m][0] += rec[m]["td_loss"]
             sums[m][1] += rec[m]["mean_max_q"]
-    return {"updates": total, "experiences": len(memory),
+    return {"updates": total, "experiences": len(memory), "target_rows_evaluated": int(cache.known.sum()),
             **{f"{m}_td_loss": round(sums[m][0] / total, 6) for m in streams},
             **{f"{m}_mean_max_q": round(sums[m][1] / total, 6) for m in streams}}

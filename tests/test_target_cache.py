@@ -1,0 +1,98 @@
+"""The learn stage's input path (issue 6): fused crop-and-scale, s' decoded once, target values cached.
+
+Expectations are independent of the code under test: hand-computed pixel values, and the learner's own
+uncached update (y recomputed from s' every time, the update as first written) as the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mdarqn_cli.agent.agent import DualStreamAgent
+from mdarqn_cli.data.augment import make_plan, scale_into
+from mdarqn_cli.data.replay import ReplayMemory
+from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch, to_stream_batches
+from tests.test_replay import write_log
+
+
+def test_scale_into_hand_values() -> None:
+    gray = np.array([[0, 51, 255]], np.uint8)
+    depth = np.array([[0, 2000, 4000, 65535]], np.uint16)
+    g, d = np.empty(gray.shape, np.float32), np.empty(depth.shape, np.float32)
+    scale_into(g, gray, "gray", 4000)
+    scale_into(d, depth, "depth", 4000)
+    assert g.tolist() == [[0.0, np.float32(51) * np.float32(1 / 255), 1.0]]
+    assert d.tolist() == [[0.0, 0.5, 1.0, 1.0]]  # beyond depth_max_mm saturates at 1
+    with pytest.raises(ValueError):
+        scale_into(g, gray, "rgb", 4000)
+
+
+@pytest.fixture(scope="module")
+def memory(tmp_path_factory: pytest.TempPathFactory) -> ReplayMemory:
+    path = tmp_path_factory.mktemp("cache") / "day1.mcap"
+    write_log(path, 1, [0] * 7 + [1] * 5)  # 10 experiences (steps 6 and 11 end an episode)
+    mem = ReplayMemory(capacity=100)
+    mem.add_day(path, make_plan(np.arange(12), augment=True, rng=np.random.default_rng(3)))
+    yield mem
+    mem.close()
+
+
+def test_network_input_batch_equals_raw_crops_scaled(memory: ReplayMemory) -> None:
+    rows = np.array([0, 5, 5, 11, 2])
+    raw = memory.batch(rows)
+    ref = to_stream_batches(raw, ["gray", "depth"], 4000)
+    fast = memory.batch(rows, depth_max_mm=4000)
+    for m in ("gray", "depth"):
+        for part in ("s", "s_next"):
+            assert fast[f"{part}_{m}"].dtype == np.float32
+            assert np.array_equal(fast[f"{part}_{m}"], ref[m][part].numpy())
+    only_s = memory.batch(rows, parts=("s",))
+    assert set(only_s) == {"a", "r", "s_gray", "s_depth"}
+    with pytest.raises(ValueError):
+        memory.batch(rows, parts=("s_prev",))
+
+
+def test_cache_computes_each_row_once_and_gives_the_uncached_update(memory: ReplayMemory) -> None:
+    """Two agents from the same seed: one updated as first written (s' every time), one from the cache;
+    the same losses and the same weights after repeated rows, and each row's target computed once."""
+    torch.manual_seed(0)
+    plain, cached = (DualStreamAgent(model="mdqn", seed=4, precision="fp32") for _ in range(2))
+    cache = TargetCache(len(memory), ["gray", "depth"])
+    calls: list[int] = []
+    orig = cached.target_max_q
+    cached.target_max_q = lambda m, s: (calls.append(s.shape[0]), orig(m, s))[1]  # count target passes
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        rows = rng.integers(0, len(memory), 6)
+        want = plain.update(to_stream_batches(memory.batch(rows), ["gray", "depth"], 4000))
+        got = cached.update(minibatch(memory, cached, cache, rows, ["gray", "depth"], 4000))
+        for m in ("gray", "depth"):
+            assert got[m]["td_loss"] == pytest.approx(want[m]["td_loss"], rel=1e-5, abs=1e-6)
+    for m in ("gray", "depth"):
+        for p, q in zip(plain.learners[m].online.parameters(), cached.learners[m].online.parameters(),
+                        strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+    assert sum(calls) == 2 * int(cache.known.sum())  # two streams, each distinct row once
+    assert int(cache.known.sum()) < 36  # 36 draws over 20 rows repeat some
+
+
+def test_cache_round_trips_and_rejects_another_memory(memory: ReplayMemory) -> None:
+    cache = TargetCache(len(memory), ["gray"])
+    cache.fill(np.array([1, 3]), "gray", np.array([[1.0, 2.0], [3.0, 4.0]], np.float32))
+    cache.mark(np.array([1, 3]))
+    back = TargetCache(len(memory), ["gray"])
+    back.load(cache.tensors())
+    assert back.missing(np.array([3, 1, 2, 2])).tolist() == [2]
+    assert back.get("gray", np.array([3, 1])).tolist() == [[3.0, 4.0], [1.0, 2.0]]
+    with pytest.raises(ValueError):
+        TargetCache(len(memory) + 1, ["gray"]).load(cache.tensors())
+
+
+def test_gamma_zero_needs_no_successor(memory: ReplayMemory) -> None:
+    agent = DualStreamAgent(model="mdqn", gamma=0.0, seed=1)
+    cache = TargetCache(len(memory), ["gray", "depth"])
+    batch = minibatch(memory, agent, cache, np.array([0, 1]), ["gray", "depth"], 4000)
+    assert "q_next_max" not in batch["gray"] and not cache.known.any()
+    agent.update(batch)
