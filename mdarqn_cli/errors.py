@@ -9,3 +9,8 @@ class UserError(Exception):
 
 class DataError(UserError):
     """An input file that fails validation (a corrupt log, a wrong-size frame, a bad weights file)."""
+
+
+class StageFailed(Exception):
+    """Not the user's mistake, but something a resume recovers from (a worker process killed mid-stage):
+    the CLI prints it as one line and exits with code 1; everything checkpointed so far is kept."""

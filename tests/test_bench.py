@@ -40,6 +40,7 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
         assert math.isclose(r["samples_per_s"], r["updates_per_s"] * r["batch"], rel_tol=1e-9)
         if not r["reference"]:
             assert _positive(r["speedup_vs_reference"])
+            assert _positive(r["seconds_per_update_cached_target"]) and _positive(r["target_seconds_per_row"])
     # The same network does the same FLOPs however the update is organised (counted, not timed).
     by = {(r["model"], r["precision"], r["reference"]): r["gflop_per_update"] for r in learner}
     assert math.isclose(by[("mdarqn", "fp32", False)], by[("mdarqn", "fp32", True)], rel_tol=0.02)
@@ -48,9 +49,12 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     assert all(_positive(c["steps_per_s"]) for c in data["collect"])
     assert all(_positive(data["logs"][k]["mb_per_s"]) for k in ("write", "read"))
     assert data["logs"]["read"]["steps"] == data["logs"]["write"]["steps"]
-    assert _positive(data["replay"]["samples_per_s"])
+    assert all(_positive(data["replay"][k]) for k in ("samples_per_s", "s_rows_per_s", "s_next_rows_per_s"))
     assert _positive(data["memory"]["peak_rss_mb"])
+    mem = data["memory"]
+    assert mem["updates"] == data["sizes"]["mem_updates"] and 1 <= mem["target_rows_evaluated"] <= mem["memory_rows"]
     p = data["projection"]
+    assert math.isclose(p["learn_day_s"], p["learn_day_updates_s"] + p["learn_day_targets_s"], rel_tol=1e-9)
     assert math.isclose(p["total_s"], p["collect_s"] + p["learn_s"] + p["evaluate_s"], rel_tol=1e-9)
     assert p["steps"] == 2009 * 4 + 620 + 809 + 583 + 1105 + 100 + 422 + 192 + 46 + 1009 * 2
 
@@ -63,3 +67,12 @@ def test_reference_learner_computes_the_same_q_values() -> None:
         net = make_stream(model)
         with torch.no_grad():
             assert torch.allclose(net(x).q, reference_q(net, x), atol=1e-5)
+
+
+def test_expected_distinct_rows_by_hand() -> None:
+    from mdarqn_cli.bench.run import expected_distinct_rows
+
+    assert math.isclose(expected_distinct_rows(2, 2), 1.5)  # 2 draws of 2 rows: 1 or 2 distinct, equally likely
+    assert math.isclose(expected_distinct_rows(10, 1), 1.0)
+    # a paper day: 20,000 draws over 7,500 rows reach about 93 % of them
+    assert 6950 < expected_distinct_rows(7500, 20000) < 7000

@@ -42,3 +42,61 @@ def test_two_workers_write_the_same_log(serial, tmp_path):
 def test_kill_inside_parallel_collect_resumes_to_the_same_log(serial, tmp_path):
     # smoke: 12 steps in episodes of 4; crash point 6 of day 2 = just after the 1st step of episode 2
     assert logs_after_two_days(tmp_path, 2, crash_at="collect:2:6") == serial
+
+
+def _spawned_children(pid: int) -> list[int]:
+    """Pids of multiprocessing workers the process `pid` spawned (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and "spawn_main" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc to find the worker processes")
+def test_a_killed_worker_fails_the_stage_in_one_line_and_resume_finishes(serial, tmp_path):
+    """SIGKILL one real worker process mid-collect: the stage must fail promptly (multiprocessing.Pool
+    would wait forever for the lost episode), say so in one line, keep what was logged, and resume to the
+    same bytes as the serial run."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from cli import ROOT
+
+    run = tmp_path / "smoke"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), "--set", "collect.workers=2")
+    mdarqn("campaign", "run", "--run", str(run), "--quiet", "--until-day", "1")
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    env.pop("MDARQN_CRASH_AT", None)
+    proc = subprocess.Popen([sys.executable, "-m", "mdarqn_cli", "campaign", "run", "--run", str(run), "--quiet",
+                             "--until-day", "2"], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 300
+        workers: list[int] = []
+        while not workers and proc.poll() is None and time.monotonic() < deadline:
+            if (run / "day_02" / "collect.partial").is_dir():
+                workers = _spawned_children(proc.pid)
+            time.sleep(0.05)
+        assert workers, "no collect worker appeared"
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)  # a hang here is the bug this test exists for
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err[-2000:]
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "worker process died" in lines[0] and "Traceback" not in err, err[-2000:]
+    assert (run / "day_02" / "collect.partial").is_dir()
+    mdarqn("campaign", "resume", "--run", str(run), "--quiet", "--until-day", "2", "--accept-code-change")
+    assert (sha(run / "day_01/collect/interactions.mcap"), sha(run / "day_02/collect/interactions.mcap")) == serial

@@ -59,7 +59,30 @@ def learner_rate(model: str, precision: str, batch_size: int, repeats: int, peak
 
     sec = timed(one, repeats)
     gflops = flops / sec / 1e9
-    return {"model": model, "precision": precision, "device": device, "reference": reference,
-            "batch": batch_size, "seconds_per_update": sec, "updates_per_s": 1 / sec,
-            "samples_per_s": batch_size / sec, "gflop_per_update": flops / 1e9, "gflops": gflops,
-            "mfu": gflops / peak_gflops if peak_gflops > 0 else None}
+    out = {"model": model, "precision": precision, "device": device, "reference": reference,
+           "batch": batch_size, "seconds_per_update": sec, "updates_per_s": 1 / sec,
+           "samples_per_s": batch_size / sec, "gflop_per_update": flops / 1e9, "gflops": gflops,
+           "mfu": gflops / peak_gflops if peak_gflops > 0 else None}
+    if not reference:
+        out.update(_as_learn_stage_runs(learner, batch, repeats, device))
+    return out
+
+
+def _as_learn_stage_runs(learner: StreamLearner, batch: dict[str, torch.Tensor], repeats: int,
+                         device: str) -> dict[str, float]:
+    """The two halves the learn stage runs separately: the update with max_a' Q_target(s') given (from
+    its per-row cache), and the target forward pass per newly drawn row."""
+    q_next_max = learner.target_max_q(batch["s_next"])
+    cached = {k: v for k, v in batch.items() if k != "s_next"} | {"q_next_max": q_next_max}
+
+    def update() -> None:
+        learner.update(cached)
+        _sync(device)
+
+    def target() -> None:
+        learner.target_max_q(batch["s_next"])
+        _sync(device)
+
+    b = batch["s"].shape[0]
+    return {"seconds_per_update_cached_target": timed(update, repeats),
+            "target_seconds_per_row": timed(target, repeats) / b}

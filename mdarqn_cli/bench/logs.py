@@ -50,23 +50,28 @@ def read_log(path: Path) -> dict[str, Any]:
 
 
 def replay_rate(path: Path, samples: int, minibatch: int, depth_max_mm: int = 4000) -> dict[str, Any]:
-    """Samples/s of the learn stage's input path: uniform rows, frames decoded and cropped, scaled tensors."""
+    """Rows/s of the learn stage's input path (uniform rows, frames decoded, cut, scaled to float32):
+    s and s' together (`samples_per_s`), s alone (what every update decodes) and s' alone (what the stage
+    decodes once per row, for its target cache)."""
     from mdarqn_cli.data.augment import make_plan
     from mdarqn_cli.data.logs import InteractionLogReader
     from mdarqn_cli.data.replay import ReplayMemory, experience_steps
-    from mdarqn_cli.protocol.stages.learn import to_stream_batches
 
     with InteractionLogReader(path) as r:
         steps = experience_steps(r.records())
     rng = np.random.default_rng(0)
-    memory = ReplayMemory()
-    memory.add_day(path, make_plan(steps, True, rng))
-    rows = memory.sample(samples, rng)
-    t0 = time.perf_counter()
-    for lo in range(0, samples, minibatch):
-        to_stream_batches(memory.batch(rows[lo:lo + minibatch], ("gray", "depth")), ["gray", "depth"],
-                          depth_max_mm)
-    sec = time.perf_counter() - t0
-    memory.close()
-    return {"samples": samples, "minibatch": minibatch, "seconds": sec, "samples_per_s": samples / sec,
-            "experiences": int(len(steps))}
+    out: dict[str, Any] = {"samples": samples, "minibatch": minibatch, "experiences": int(len(steps))}
+    for key, parts in (("samples_per_s", ("s", "s_next")), ("s_rows_per_s", ("s",)),
+                       ("s_next_rows_per_s", ("s_next",))):
+        memory = ReplayMemory()  # a fresh memory (cold caches) for each figure
+        memory.add_day(path, make_plan(steps, True, rng))
+        rows = memory.sample(samples, rng)
+        t0 = time.perf_counter()
+        for lo in range(0, samples, minibatch):
+            memory.batch(rows[lo:lo + minibatch], ("gray", "depth"), parts=parts, depth_max_mm=depth_max_mm)
+        sec = time.perf_counter() - t0
+        memory.close()
+        out[key] = samples / sec
+        if key == "samples_per_s":
+            out["seconds"] = sec
+    return out

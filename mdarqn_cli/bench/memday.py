@@ -1,9 +1,13 @@
-"""Peak resident memory of a learn day, measured in a fresh process (issue 6).
+"""A learn day as the learn stage runs it, in a fresh process: wall time and peak resident memory (issue 6).
 
-`python -m mdarqn_cli.bench.memday LOG UPDATES MINIBATCH` builds the paper config's two-stream agent and a
-replay memory over LOG, runs UPDATES updates of both streams on minibatches sampled as the learn stage
-does, and prints {"peak_rss_mb", "updates", ...} as JSON. A shortened day (fewer updates, one log) reaches
-the same steady state: the memory holds an index and a bounded frame cache, not the frames.
+`python -m mdarqn_cli.bench.memday LOG UPDATES MINIBATCH [THREADS]` builds the paper config's two-stream
+agent and a replay memory over LOG (capped at the paper's 3,750 experiences, both augmentation variants),
+then runs UPDATES updates of both streams exactly as `protocol.stages.learn` does: a mini buffer of
+`learn.mini_buffer` rows drawn per pass, walked in minibatches, s decoded for every row, max_a' Q_target(s')
+computed once per row (`TargetCache`). Prints {"peak_rss_mb", "seconds", "updates", ...} as JSON.
+
+With a log of 3,751 steps and 800 updates of 25 this is a paper-scale learn day (`mdarqn bench --learn-day`);
+the default bench runs a shortened one for its memory figure.
 """
 
 from __future__ import annotations
@@ -18,15 +22,17 @@ def main(argv: list[str]) -> None:
     import numpy as np
     import torch
 
+    from mdarqn_cli.allocator import tune_allocator
     from mdarqn_cli.config import resolve
     from mdarqn_cli.data.augment import make_plan
     from mdarqn_cli.data.logs import InteractionLogReader
     from mdarqn_cli.data.replay import ReplayMemory, experience_steps
-    from mdarqn_cli.protocol.stages.common import build_agent
-    from mdarqn_cli.protocol.stages.learn import to_stream_batches
+    from mdarqn_cli.protocol.stages.common import build_agent, resolved_precision
+    from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch
 
     log, updates, mb = argv[0], int(argv[1]), int(argv[2])
     torch.set_num_threads(int(argv[3]) if len(argv) > 3 else torch.get_num_threads())
+    tuned = tune_allocator()
     cfg = resolve(None, overrides=["precision=auto"])
     agent = build_agent(cfg)
     with InteractionLogReader(log) as r:
@@ -35,14 +41,22 @@ def main(argv: list[str]) -> None:
     memory = ReplayMemory(capacity=cfg.learn.replay_capacity)
     memory.add_day(log, make_plan(steps, True, rng))
     streams = list(cfg.agent.streams)
+    cache = TargetCache(len(memory), streams)
+    per_pass = max(1, cfg.learn.mini_buffer // mb)
     t0 = time.perf_counter()
-    for _ in range(updates):
-        rows = memory.sample(mb, rng)
-        agent.update(to_stream_batches(memory.batch(rows, tuple(streams)), streams, cfg.depth_max_mm))
+    rows = np.zeros(0, np.int64)
+    for u in range(updates):
+        k = u % per_pass
+        if k == 0:
+            rows = memory.sample(per_pass * mb, rng)
+        agent.update(minibatch(memory, agent, cache, rows[k * mb:(k + 1) * mb], streams, cfg.depth_max_mm))
     sec = time.perf_counter() - t0
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"peak_rss_mb": peak_kb / 1024, "updates": updates, "minibatch": mb,
-                      "streams": streams, "seconds": sec, "experiences": int(len(steps))}))
+    print(json.dumps({"peak_rss_mb": peak_kb / 1024, "updates": updates, "minibatch": mb, "streams": streams,
+                      "seconds": sec, "seconds_per_update": sec / max(updates, 1),
+                      "experiences": int(memory.n_experiences), "memory_rows": len(memory),
+                      "target_rows_evaluated": int(cache.known.sum()), "precision": resolved_precision(cfg),
+                      "allocator_tuned": tuned, "torch_threads": torch.get_num_threads()}))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ Sections: machine, peak, learner (MDARQN and MDQN, fp32 and bf16, CPU and CUDA w
 reference learner), decision latency, collect (1 and N workers), logs (MCAP write / read), replay,
 memory (peak RSS of a learn day in a subprocess) and projection (a paper-scale campaign's wall time).
 `quick=True` shrinks every size so the whole run takes seconds to a minute; its figures are not
-representative and say so (`"quick": true`).
+representative and say so (`"quick": true`). `learn_day=True` adds a measured paper-scale learn day
+(section "learn_day": 800 updates of both streams over a 3,750-experience memory, as the stage runs them;
+about 5 minutes here) beside the projection.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from mdarqn_cli.bench.logs import read_log, replay_rate, write_log
 from mdarqn_cli.bench.peak import matmul_peak
 
 SECTIONS = ("machine", "peak", "learner", "decision", "collect", "logs", "replay", "memory", "projection")
+#: A paper-scale replay memory: 3,750 experiences (plus the successor of the newest), two variants each.
+PAPER_MEMORY_STEPS = 3751
+PAPER_MEMORY_ROWS = 2 * 3750
 #: Paper-scale figures (DESIGN.md section 4, experiments/paper.yaml).
 PAPER_UPDATES_PER_DAY = 800
 PAPER_MINIBATCH = 25
@@ -45,9 +50,11 @@ def _sizes(quick: bool) -> dict[str, int]:
 
 def machine() -> dict[str, Any]:
     """What the figures were measured on, including the load other processes put on it."""
+    from mdarqn_cli.allocator import tune_allocator
     from mdarqn_cli.protocol.stages.common import _has_bf16_units
 
     return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "allocator_tuned": tune_allocator(),
             "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
             "cpu_capability": torch.backends.cpu.get_cpu_capability(), "bf16_units": _has_bf16_units(),
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
@@ -100,15 +107,27 @@ def decision(sz: dict[str, int]) -> list[dict[str, Any]]:
     return out
 
 
+def learn_run(log: Path, updates: int, minibatch: int) -> dict[str, Any]:
+    """A learn day (`bench.memday`) in a fresh interpreter, so this process's state does not count."""
+    cmd = [sys.executable, "-m", "mdarqn_cli.bench.memday", str(log), str(updates), str(minibatch),
+           str(torch.get_num_threads())]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"learn-day benchmark failed: {res.stderr.strip().splitlines()[-1:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def memory(log: Path, sz: dict[str, int]) -> dict[str, Any]:
-    """Peak RSS of a (shortened) learn day in a fresh interpreter, so this process's state does not count."""
-    cmd = [sys.executable, "-m", "mdarqn_cli.bench.memday", str(log), str(sz["mem_updates"]),
-           str(sz["minibatch"]), str(torch.get_num_threads())]
-    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    out = json.loads(res.stdout.strip().splitlines()[-1])
+    """Peak RSS of a shortened learn day (the memory holds an index and bounded caches, not the frames)."""
+    out = learn_run(log, sz["mem_updates"], sz["minibatch"])
     out["shortened"] = f"{out['updates']} of {PAPER_UPDATES_PER_DAY} updates, one log of {out['experiences']} " \
                        "experiences (replay holds an index and a bounded frame cache)"
     return out
+
+
+def expected_distinct_rows(rows: int, draws: int) -> float:
+    """E[distinct rows] after `draws` uniform draws with replacement from `rows`: rows (1 - (1 - 1/rows)^draws)."""
+    return rows * (1.0 - (1.0 - 1.0 / rows) ** draws)
 
 
 def projection(res: dict[str, Any]) -> dict[str, Any]:
@@ -123,21 +142,30 @@ def projection(res: dict[str, Any]) -> dict[str, Any]:
     steps = sum(cfg.collect.steps_per_day)
     days = len(cfg.collect.steps_per_day)
     collect_best = max((c for c in res["collect"] if c["as_collect_stage_runs"]), key=lambda c: c["steps_per_s"])
-    sample_s = PAPER_MINIBATCH / res["replay"]["samples_per_s"]
-    learn_day = PAPER_UPDATES_PER_DAY * (len(cfg.agent.streams) * rate["seconds_per_update"] + sample_s)
+    # The learn stage: every update decodes s and updates both streams with cached targets; each distinct
+    # row drawn in the day once decodes s' and runs both target networks (protocol.stages.learn).
+    n_streams = len(cfg.agent.streams)
+    rp = res["replay"]
+    distinct = expected_distinct_rows(PAPER_MEMORY_ROWS, PAPER_UPDATES_PER_DAY * PAPER_MINIBATCH)
+    learn_updates = PAPER_UPDATES_PER_DAY * (n_streams * rate["seconds_per_update_cached_target"]
+                                             + PAPER_MINIBATCH / rp["s_rows_per_s"])
+    learn_targets = distinct * (1 / rp["s_next_rows_per_s"] + n_streams * rate["target_seconds_per_row"])
+    learn_day = learn_updates + learn_targets
     dec = min(d["median_ms"] for d in res["decision"] if d["precision"] == prec) / 1e3
     collect_total = steps / collect_best["steps_per_s"]
     evaluate_total = days * PAPER_EVAL_DECISIONS * dec
     total = collect_total + days * learn_day + evaluate_total
     return {"precision": prec, "days": days, "steps": steps, "collect_workers": collect_best["workers"],
             "collect_day_2009_s": 2009 / collect_best["steps_per_s"], "learn_day_s": learn_day,
+            "learn_day_updates_s": learn_updates, "learn_day_targets_s": learn_targets,
+            "learn_day_distinct_rows": distinct,
             "collect_s": collect_total, "learn_s": days * learn_day, "evaluate_s": evaluate_total,
             "total_s": total, "total_h": total / 3600,
             "note": "evaluate counted as its decisions only (test set and live steps); live rendering not"}
 
 
-def run_bench(quick: bool = False, out: Path | None = None, progress=print) -> dict[str, Any]:
-    """Run every section; write JSON to `out` if given; return the results."""
+def run_bench(quick: bool = False, out: Path | None = None, progress=print, learn_day: bool = False) -> dict[str, Any]:
+    """Run every section (and a measured paper-scale learn day if asked); write JSON to `out` if given."""
     sz = _sizes(quick)
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     res: dict[str, Any] = {"quick": quick, "sizes": sz, "started": time.strftime("%Y-%m-%dT%H:%M:%SZ",
@@ -171,6 +199,11 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print) -> d
         res["replay"] = replay_rate(log, sz["samples"], sz["minibatch"])
         progress("memory ...")
         res["memory"] = memory(log, sz)
+        if learn_day:
+            progress("paper-scale learn day (about 5 minutes) ...")
+            big = Path(tmp) / "paper-memory.mcap"
+            write_log(big, records, PAPER_MEMORY_STEPS)
+            res["learn_day"] = learn_run(big, PAPER_UPDATES_PER_DAY, PAPER_MINIBATCH)
     res["projection"] = projection(res)
     res["machine"]["load_average_end"] = list(os.getloadavg())
     if out is not None:
@@ -200,10 +233,19 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
     w, r = res["logs"]["write"], res["logs"]["read"]
     rows.append(("MCAP write / read", f"{w['mb_per_s']:.0f} / {r['mb_per_s']:.0f} MB/s raw "
                  f"({w['file_mb'] / w['steps']:.2f} MB per step on disk)"))
-    rows.append(("replay sampling", f"{res['replay']['samples_per_s']:.0f} samples/s"))
+    rp = res["replay"]
+    rows.append(("replay sampling s+s' / s / s' (float input)",
+                 f"{rp['samples_per_s']:.0f} / {rp['s_rows_per_s']:.0f} / {rp['s_next_rows_per_s']:.0f} rows/s"))
     rows.append(("peak RSS, learn day", f"{res['memory']['peak_rss_mb']:.0f} MB ({res['memory']['shortened']})"))
     p = res["projection"]
-    rows.append((f"paper learn day ({p['precision']})", f"{p['learn_day_s'] / 60:.1f} min"))
+    rows.append((f"paper learn day ({p['precision']}), projected", f"{p['learn_day_s'] / 60:.1f} min "
+                 f"(updates {p['learn_day_updates_s'] / 60:.1f}, targets of {p['learn_day_distinct_rows']:.0f} "
+                 f"rows {p['learn_day_targets_s'] / 60:.1f})"))
+    if "learn_day" in res:
+        ld = res["learn_day"]
+        rows.append((f"paper learn day ({ld['precision']}), measured",
+                     f"{ld['seconds'] / 60:.1f} min ({ld['updates']} updates, {ld['experiences']} experiences, "
+                     f"{ld['target_rows_evaluated']} target rows, peak {ld['peak_rss_mb']:.0f} MB)"))
     rows.append((f"paper collect day (2009 steps, {p['collect_workers']} workers)",
                  f"{p['collect_day_2009_s'] / 60:.1f} min"))
     rows.append(("paper campaign projected", f"{p['total_h']:.2f} h"))

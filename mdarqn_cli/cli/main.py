@@ -12,7 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import typer  # noqa: E402
 
 from mdarqn_cli import __version__  # noqa: E402
-from mdarqn_cli.errors import UserError  # noqa: E402
+from mdarqn_cli.errors import StageFailed, UserError  # noqa: E402
 
 app = typer.Typer(
     name="mdarqn",
@@ -60,6 +60,9 @@ def main(argv: list[str] | None = None) -> None:
         for line in str(e).splitlines() or [type(e).__name__]:
             typer.echo(f"error: {line}", err=True)
         sys.exit(2)
+    except StageFailed as e:
+        typer.echo(f"error: {e}", err=True)
+        sys.exit(1)
     except typer.Exit as e:
         sys.exit(e.exit_code)
     except KeyboardInterrupt:

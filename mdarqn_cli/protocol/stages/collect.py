@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.errors import StageFailed
 from mdarqn_cli.protocol.atomic import write_json
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
@@ -151,10 +152,26 @@ def _serial_episodes(cfg, day, agent, schedule, eps_ranges, done_eps, t0):
 _WORKER: dict[str, Any] = {}
 
 
-def _worker_init(cfg_data: dict, day: int, state: str | None, threads: int) -> None:
+def _exit_with_parent(parent: int) -> None:
+    """End this worker as soon as its parent is gone (a SIGKILLed campaign must not leave workers behind:
+    they would hold its terminal and pipes open, waiting for episodes that never come)."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _worker_init(cfg_data: dict, day: int, state: str | None, threads: int, parent: int | None = None) -> None:
     """Build this worker's environment and agent once (spawned process)."""
     import torch
 
+    if parent is not None:
+        _exit_with_parent(parent)
     from mdarqn_cli.agent.policy import EpsilonSchedule
     from mdarqn_cli.config import from_dict
 
@@ -165,7 +182,7 @@ def _worker_init(cfg_data: dict, day: int, state: str | None, threads: int) -> N
                        agent=load_agent(cfg, Path(state) if state else None),
                        schedule=EpsilonSchedule(cfg.policy.epsilon_start, cfg.policy.epsilon_end,
                                                 cfg.policy.anneal_steps))
-    except Exception as e:  # noqa: BLE001 - a Pool respawns a worker whose initializer raises, forever
+    except Exception as e:  # noqa: BLE001 - raised with the first episode, as the real error (not a broken pool)
         _WORKER["error"] = e
 
 
@@ -178,44 +195,58 @@ def _worker_episode(ep: int, span: tuple[int, int]) -> list[tuple[dict, Any, Any
                          cfg.steps_before(w["day"])))
 
 
+class WorkerDied(StageFailed):
+    """A collect worker process ended without finishing its episode (killed, out of memory, crashed)."""
+
+
 def _parallel_episodes(cfg, day, state: Path | None, eps_ranges, done_eps):
     """Episodes run by `collect.workers` spawned processes, yielded in episode order.
 
-    At most two episodes per worker are in flight, so the parent holds a bounded number of frames.
+    At most two episodes per worker are in flight, so the parent holds a bounded number of frames. A
+    worker that dies (SIGKILL, the OOM killer) fails the stage with `WorkerDied` instead of waiting
+    forever (multiprocessing.Pool loses the task of a dead worker and never answers); the episodes
+    already logged are kept, and a resume continues after them.
     """
     import multiprocessing as mp
-
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
     n = cfg.collect.workers
     # Passive OpenMP waiting: threads that spin compete with the renderer's for the cores.
     old = os.environ.get("OMP_WAIT_POLICY")
     os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
     try:
-        pool = mp.get_context("spawn").Pool(
-            n, initializer=_worker_init,
-            initargs=(cfg.to_dict(), day, str(state) if state else None, COLLECT_THREADS))
+        pool = ProcessPoolExecutor(n, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                                   initargs=(cfg.to_dict(), day, str(state) if state else None, COLLECT_THREADS,
+                                             os.getpid()))
+        pending: deque = deque()
+        todo = iter(range(done_eps, len(eps_ranges)))
+        for ep in todo:  # workers start (and read OMP_WAIT_POLICY) as the first tasks are submitted
+            pending.append((ep, pool.submit(_worker_episode, ep, eps_ranges[ep])))
+            if len(pending) >= 2 * n:
+                break
     finally:
         if old is None:
             os.environ.pop("OMP_WAIT_POLICY", None)
         else:
             os.environ["OMP_WAIT_POLICY"] = old
     try:
-        pending: deque = deque()
-        todo = iter(range(done_eps, len(eps_ranges)))
-        for ep in todo:
-            pending.append((ep, pool.apply_async(_worker_episode, (ep, eps_ranges[ep]))))
-            if len(pending) >= 2 * n:
-                break
         while pending:
-            ep, res = pending.popleft()
-            steps = res.get()
+            ep, fut = pending.popleft()
+            try:
+                steps = fut.result()
+            except BrokenProcessPool:
+                raise WorkerDied(f"day {day} collect: a worker process died during episode {ep} (killed or out "
+                                 f"of memory); the {ep} episodes before it are in the log: run `mdarqn campaign "
+                                 f"resume` to go on from there") from None
             nxt = next(todo, None)
             if nxt is not None:
-                pending.append((nxt, pool.apply_async(_worker_episode, (nxt, eps_ranges[nxt]))))
+                pending.append((nxt, pool.submit(_worker_episode, nxt, eps_ranges[nxt])))
             yield ep, steps
     finally:
-        pool.terminate()
-        pool.join()
+        for _, fut in pending:
+            fut.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def summarize(log_path: Path) -> dict[str, Any]:
