@@ -96,3 +96,23 @@ def test_gamma_zero_needs_no_successor(memory: ReplayMemory) -> None:
     batch = minibatch(memory, agent, cache, np.array([0, 1]), ["gray", "depth"], 4000)
     assert "q_next_max" not in batch["gray"] and not cache.known.any()
     agent.update(batch)
+
+
+def _day(memory: ReplayMemory, prefetch: bool) -> tuple[list[float], dict[str, torch.Tensor], int]:
+    from mdarqn_cli.config import LearnConfig
+    from mdarqn_cli.protocol.stages.learn import updates_of_the_day
+
+    agent = DualStreamAgent(model="mdqn", seed=9, precision="fp32")
+    cache = TargetCache(len(memory), ["gray", "depth"])
+    lc = LearnConfig(mini_buffer=10, minibatch=5, passes=3)
+    losses = [out["gray"]["td_loss"] for _, out, _ in updates_of_the_day(
+        agent, memory, cache, np.random.default_rng(11), np.zeros(0, np.int64), 0, lc, ["gray", "depth"], 4000,
+        prefetch=prefetch)]
+    return losses, agent.full_state(), int(cache.known.sum())
+
+
+def test_prefetch_changes_nothing(memory: ReplayMemory) -> None:
+    """The day's loop with the prefetch thread and without: the same losses and bit-identical state."""
+    a, b = _day(memory, True), _day(memory, False)
+    assert len(a[0]) == 6 and a[0] == b[0] and a[2] == b[2]
+    assert a[1].keys() == b[1].keys() and all(torch.equal(a[1][k], b[1][k]) for k in a[1])

@@ -1,10 +1,11 @@
 """A learn day as the learn stage runs it, in a fresh process: wall time and peak resident memory (issue 6).
 
-`python -m mdarqn_cli.bench.memday LOG UPDATES MINIBATCH [THREADS]` builds the paper config's two-stream
+`python -m mdarqn_cli.bench.memday LOG UPDATES MINIBATCH [THREADS [PREFETCH]]` builds the paper config's two-stream
 agent and a replay memory over LOG (capped at the paper's 3,750 experiences, both augmentation variants),
-then runs UPDATES updates of both streams exactly as `protocol.stages.learn` does: a mini buffer of
+then runs UPDATES updates of both streams with the learn stage's own loop (`updates_of_the_day`): a mini buffer of
 `learn.mini_buffer` rows drawn per pass, walked in minibatches, s decoded for every row, max_a' Q_target(s')
-computed once per row (`TargetCache`). Prints {"peak_rss_mb", "seconds", "updates", ...} as JSON.
+computed once per row (`TargetCache`), the next minibatch decoded in a thread unless PREFETCH is 0.
+Prints {"peak_rss_mb", "seconds", "updates", ...} as JSON.
 
 With a log of 3,751 steps and 800 updates of 25 this is a paper-scale learn day (`mdarqn bench --learn-day`);
 the default bench runs a shortened one for its memory figure.
@@ -12,6 +13,7 @@ the default bench runs a shortened one for its memory figure.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import resource
 import sys
@@ -28,10 +30,11 @@ def main(argv: list[str]) -> None:
     from mdarqn_cli.data.logs import InteractionLogReader
     from mdarqn_cli.data.replay import ReplayMemory, experience_steps
     from mdarqn_cli.protocol.stages.common import build_agent, resolved_precision
-    from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch
+    from mdarqn_cli.protocol.stages.learn import TargetCache, updates_of_the_day
 
     log, updates, mb = argv[0], int(argv[1]), int(argv[2])
     torch.set_num_threads(int(argv[3]) if len(argv) > 3 else torch.get_num_threads())
+    prefetch = (argv[4] != "0") if len(argv) > 4 else True
     tuned = tune_allocator()
     cfg = resolve(None, overrides=["precision=auto"])
     agent = build_agent(cfg)
@@ -43,20 +46,20 @@ def main(argv: list[str]) -> None:
     streams = list(cfg.agent.streams)
     cache = TargetCache(len(memory), streams)
     per_pass = max(1, cfg.learn.mini_buffer // mb)
+    lc = dataclasses.replace(cfg.learn, minibatch=mb, passes=-(-updates // per_pass))
     t0 = time.perf_counter()
-    rows = np.zeros(0, np.int64)
-    for u in range(updates):
-        k = u % per_pass
-        if k == 0:
-            rows = memory.sample(per_pass * mb, rng)
-        agent.update(minibatch(memory, agent, cache, rows[k * mb:(k + 1) * mb], streams, cfg.depth_max_mm))
+    done = 0
+    for done, _, _ in updates_of_the_day(agent, memory, cache, rng, np.zeros(0, np.int64), 0, lc, streams,
+                                         cfg.depth_max_mm, prefetch=prefetch):
+        if done == updates:
+            break
     sec = time.perf_counter() - t0
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"peak_rss_mb": peak_kb / 1024, "updates": updates, "minibatch": mb, "streams": streams,
-                      "seconds": sec, "seconds_per_update": sec / max(updates, 1),
+    print(json.dumps({"peak_rss_mb": peak_kb / 1024, "updates": done, "minibatch": mb, "streams": streams,
+                      "seconds": sec, "seconds_per_update": sec / max(done, 1),
                       "experiences": int(memory.n_experiences), "memory_rows": len(memory),
                       "target_rows_evaluated": int(cache.known.sum()), "precision": resolved_precision(cfg),
-                      "allocator_tuned": tuned, "torch_threads": torch.get_num_threads()}))
+                      "allocator_tuned": tuned, "prefetch": prefetch, "torch_threads": torch.get_num_threads()}))
 
 
 if __name__ == "__main__":

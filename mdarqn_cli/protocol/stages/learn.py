@@ -9,7 +9,7 @@ The bootstrap term max_a' Q_target,t(s', a') of a sampled experience is computed
 experience is drawn and kept (`TargetCache`): the target network is fixed for the whole stage (it changes
 only in update_target), so this is the same y as recomputing it every time, while a paper-scale day
 (20,000 draws over about 7,500 memory rows) runs about a third of the target forward passes and decodes s'
-only for those (issue 6).
+only for those (issue 6). The cache is filled for a whole mini buffer when it is drawn.
 
 In-stage checkpoint every `learn.checkpoint_every` updates: one safetensors file holding the agent (online,
 target, optimizer), the update counter, the current mini buffer, the generator state, the target cache and
@@ -35,6 +35,9 @@ NAME = "learn"
 FORMAT = 1
 CHECKPOINT = "checkpoint.safetensors"
 METRICS = "metrics.jsonl"
+#: Decode the next minibatch in a thread during the update (same results either way; MDARQN_LEARN_PREFETCH=0
+#: turns it off, e.g. to compare speeds).
+PREFETCH = os.environ.get("MDARQN_LEARN_PREFETCH", "1") != "0"
 
 
 def memory_days(cfg: CampaignConfig, day: int) -> list[int]:
@@ -111,27 +114,85 @@ class TargetCache:
                 raise ValueError(f"target cache holds no values for stream {m!r}")
 
 
-def minibatch(memory, agent, cache: TargetCache, rows: np.ndarray, streams: list[str],
-              depth_max_mm: int) -> dict[str, dict]:
-    """The update's batch per stream: s decoded for every row, max_a' Q_target(s') from the cache, which
-    first computes it (one target forward over the rows it lacks, their s' decoded) when needed."""
+def fill_targets(agent, memory, cache: TargetCache, rows: np.ndarray, streams: list[str], depth_max_mm: int,
+                 batch: int = 25) -> int:
+    """Compute max_a' Q_target(s') for the rows among `rows` the cache lacks: their s' decoded in memory
+    order (neighbouring rows share the log's chunks) and run through each stream's target network in
+    minibatches of `batch`. Returns how many rows were added."""
     import torch
 
-    raw = memory.batch(rows, tuple(streams), parts=("s",), depth_max_mm=depth_max_mm)
-    a = torch.from_numpy(raw["a"])
-    r = torch.from_numpy(raw["r"])
-    out = {m: {"s": torch.from_numpy(raw[f"s_{m}"]), "a": a, "r": r} for m in streams}
-    if agent.gamma == 0:  # y = r: no bootstrap term to compute
-        return out
-    need = cache.missing(rows)
-    if need.size:
-        nxt = memory.batch(need, tuple(streams), parts=("s_next",), depth_max_mm=depth_max_mm)
+    need = cache.missing(rows)  # ascending row ids: log by log, step by step
+    for lo in range(0, need.size, batch):
+        part = need[lo:lo + batch]
+        nxt = memory.batch(part, tuple(streams), parts=("s_next",), depth_max_mm=depth_max_mm)
         for m in streams:
-            cache.fill(need, m, agent.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).cpu().numpy())
-        cache.mark(need)
-    for m in streams:
-        out[m]["q_next_max"] = torch.from_numpy(cache.get(m, rows))
+            cache.fill(part, m, agent.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).cpu().numpy())
+        cache.mark(part)
+    return int(need.size)
+
+
+def decode(memory, rows: np.ndarray, streams: list[str], depth_max_mm: int) -> dict[str, np.ndarray]:
+    """s of every row as float32 network input, with a and r. Touches the memory only (prefetch thread)."""
+    return memory.batch(rows, tuple(streams), parts=("s",), depth_max_mm=depth_max_mm)
+
+
+def assemble(agent, cache: TargetCache, rows: np.ndarray, raw: dict[str, np.ndarray],
+             streams: list[str]) -> dict[str, dict]:
+    """The update's batch per stream: s, a, r and (when y bootstraps) the cached max_a' Q_target(s')."""
+    import torch
+
+    a, r = torch.from_numpy(raw["a"]), torch.from_numpy(raw["r"])
+    out = {m: {"s": torch.from_numpy(raw[f"s_{m}"]), "a": a, "r": r} for m in streams}
+    if agent.gamma > 0:
+        for m in streams:
+            out[m]["q_next_max"] = torch.from_numpy(cache.get(m, rows))
     return out
+
+
+def minibatch(memory, agent, cache: TargetCache, rows: np.ndarray, streams: list[str],
+              depth_max_mm: int) -> dict[str, dict]:
+    """The update's batch for `rows` on its own: the cache first filled for them, then s decoded."""
+    if agent.gamma > 0:
+        fill_targets(agent, memory, cache, rows, streams, depth_max_mm)
+    return assemble(agent, cache, rows, decode(memory, rows, streams, depth_max_mm), streams)
+
+
+def updates_of_the_day(agent, memory, cache: TargetCache, rng: np.random.Generator, rows: np.ndarray,
+                       updates: int, lc, streams: list[str], depth_max_mm: int, prefetch: bool = True):
+    """The stage's update loop as a generator: yields (updates done, metrics, current mini buffer) after
+    each update, from `updates` on, until lc.passes mini buffers of lc.mini_buffer rows are walked.
+
+    At each pass's first update the mini buffer is drawn and the target cache filled for all its rows at
+    once (full minibatches, s' decoded in memory order), so within the pass every update decodes only s.
+    With `prefetch`, one thread decodes the next minibatch's s while the current update computes (numpy
+    and zstd release the GIL). The results, and checkpoints, are those of the serial loop.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    per_pass = max(1, lc.mini_buffer // lc.minibatch)
+    total = lc.passes * per_pass
+    pool = ThreadPoolExecutor(1, thread_name_prefix="learn-prefetch") if prefetch else None
+    ahead = None
+    try:
+        while updates < total:
+            k = updates % per_pass
+            if k == 0:
+                rows = memory.sample(lc.mini_buffer, rng)
+            if agent.gamma > 0 and (k == 0 or not cache.known[rows].all()):  # (a resume inside a pass)
+                fill_targets(agent, memory, cache, rows[:per_pass * lc.minibatch], streams, depth_max_mm,
+                             lc.minibatch)
+            mb_rows = rows[k * lc.minibatch:(k + 1) * lc.minibatch]
+            raw = ahead.result() if ahead is not None else decode(memory, mb_rows, streams, depth_max_mm)
+            ahead = None
+            if pool is not None and k + 1 < per_pass and updates + 1 < total:
+                ahead = pool.submit(decode, memory, rows[(k + 1) * lc.minibatch:(k + 2) * lc.minibatch], streams,
+                                    depth_max_mm)
+            out = agent.update(assemble(agent, cache, mb_rows, raw, streams))
+            updates += 1
+            yield updates, out, rows
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _checkpoint(path: Path, agent, updates: int, rows: np.ndarray, rng: np.random.Generator,
@@ -215,14 +276,9 @@ def run(ctx) -> dict[str, Any]:
     sums: dict[str, list[float]] = {m: [0.0, 0.0] for m in streams}
     with open(metrics_path, "ab") as mf, ctx.progress(f"day {ctx.day} learn", total=total,
                                                       completed=updates) as bar:
-        while updates < total:
-            k = updates % per_pass
-            if k == 0:
-                rows = memory.sample(lc.mini_buffer, rng)
-            batch = minibatch(memory, agent, cache, rows[k * lc.minibatch:(k + 1) * lc.minibatch], streams,
-                              cfg.depth_max_mm)
-            out = agent.update(batch)
-            updates += 1
+        loop = updates_of_the_day(agent, memory, cache, rng, rows, updates, lc, streams, cfg.depth_max_mm,
+                                  prefetch=PREFETCH)
+        for updates, out, rows in loop:  # noqa: B020 - the loop hands back the counter and buffer it advanced
             line = {"update": updates, **{m: {"td_loss": float(out[m]["td_loss"]),
                                               "mean_max_q": float(out[m]["mean_max_q"])} for m in streams}}
             mf.write((json.dumps(line, sort_keys=True) + "\n").encode())
