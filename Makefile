@@ -23,8 +23,8 @@ test: setup
 demo: setup
 	$(BIN)/python -m mdarqn_cli demo
 
-bench: setup
-	$(BIN)/python -m mdarqn_cli bench
+bench: setup  # about 15 minutes on 2 cores: every section plus one measured paper-scale learn day
+	$(BIN)/python -m mdarqn_cli bench --learn-day --json bench.json
 
 lint: setup
 	$(BIN)/ruff check .

@@ -23,7 +23,7 @@ def _positive(x) -> bool:
 def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     env = {**os.environ, "MUJOCO_GL": "egl"}
-    res = subprocess.run([sys.executable, "-m", "mdarqn_cli", "bench", "--quick", "--json", str(out)],
+    res = subprocess.run([sys.executable, "-m", "mdarqn_cli", "bench", "--quick", "--learn-day", "--json", str(out)],
                          capture_output=True, text=True, env=env, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     data = json.loads(out.read_text())
@@ -54,6 +54,9 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     mem = data["memory"]
     assert mem["updates"] == data["sizes"]["mem_updates"] and 1 <= mem["target_rows_evaluated"] <= mem["memory_rows"]
     p = data["projection"]
+    ld = data["learn_day"]  # --learn-day: measured with the stage's loop (quick: tiny), and used by the projection
+    assert ld["updates"] == data["sizes"]["mem_updates"] and _positive(ld["seconds"]) and p["learn_day_measured"]
+    assert math.isclose(p["learn_s"], p["days"] * ld["seconds"] * 800 / ld["updates"], rel_tol=1e-9)
     assert math.isclose(p["learn_day_s"], p["learn_day_updates_s"] + p["learn_day_targets_s"], rel_tol=1e-9)
     assert math.isclose(p["total_s"], p["collect_s"] + p["learn_s"] + p["evaluate_s"], rel_tol=1e-9)
     assert p["steps"] == 2009 * 4 + 620 + 809 + 583 + 1105 + 100 + 422 + 192 + 46 + 1009 * 2

@@ -6,7 +6,7 @@ memory (peak RSS of a learn day in a subprocess) and projection (a paper-scale c
 `quick=True` shrinks every size so the whole run takes seconds to a minute; its figures are not
 representative and say so (`"quick": true`). `learn_day=True` adds a measured paper-scale learn day
 (section "learn_day": 800 updates of both streams over a 3,750-experience memory, as the stage runs them;
-about 5 minutes here) beside the projection.
+5-10 minutes on 2 cores) beside the projection.
 """
 
 from __future__ import annotations
@@ -151,15 +151,19 @@ def projection(res: dict[str, Any]) -> dict[str, Any]:
                                              + PAPER_MINIBATCH / rp["s_rows_per_s"])
     learn_targets = distinct * (1 / rp["s_next_rows_per_s"] + n_streams * rate["target_seconds_per_row"])
     learn_day = learn_updates + learn_targets
+    measured = res.get("learn_day")
+    # A measured learn day (--learn-day) beats the sum of its parts: the parts are best-of-N micro-timings
+    # and miss cache pollution, thread contention and noise (here the measured day ran ~1.5x the projection).
+    learn_day_used = measured["seconds"] * PAPER_UPDATES_PER_DAY / measured["updates"] if measured else learn_day
     dec = min(d["median_ms"] for d in res["decision"] if d["precision"] == prec) / 1e3
     collect_total = steps / collect_best["steps_per_s"]
     evaluate_total = days * PAPER_EVAL_DECISIONS * dec
-    total = collect_total + days * learn_day + evaluate_total
+    total = collect_total + days * learn_day_used + evaluate_total
     return {"precision": prec, "days": days, "steps": steps, "collect_workers": collect_best["workers"],
             "collect_day_2009_s": 2009 / collect_best["steps_per_s"], "learn_day_s": learn_day,
             "learn_day_updates_s": learn_updates, "learn_day_targets_s": learn_targets,
-            "learn_day_distinct_rows": distinct,
-            "collect_s": collect_total, "learn_s": days * learn_day, "evaluate_s": evaluate_total,
+            "learn_day_distinct_rows": distinct, "learn_day_measured": measured is not None,
+            "collect_s": collect_total, "learn_s": days * learn_day_used, "evaluate_s": evaluate_total,
             "total_s": total, "total_h": total / 3600,
             "note": "evaluate counted as its decisions only (test set and live steps); live rendering not"}
 
@@ -200,10 +204,10 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print, lear
         progress("memory ...")
         res["memory"] = memory(log, sz)
         if learn_day:
-            progress("paper-scale learn day (about 5 minutes) ...")
-            big = Path(tmp) / "paper-memory.mcap"
-            write_log(big, records, PAPER_MEMORY_STEPS)
-            res["learn_day"] = learn_run(big, PAPER_UPDATES_PER_DAY, PAPER_MINIBATCH)
+            progress("paper-scale learn day (5-10 minutes on 2 cores) ...")
+            big = Path(tmp) / "paper-memory.mcap"  # quick: the tiny log and update count, to check the path
+            write_log(big, records, sz["log_steps"] if quick else PAPER_MEMORY_STEPS)
+            res["learn_day"] = learn_run(big, sz["mem_updates"] if quick else PAPER_UPDATES_PER_DAY, sz["minibatch"])
     res["projection"] = projection(res)
     res["machine"]["load_average_end"] = list(os.getloadavg())
     if out is not None:
@@ -248,5 +252,6 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
                      f"{ld['target_rows_evaluated']} target rows, peak {ld['peak_rss_mb']:.0f} MB)"))
     rows.append((f"paper collect day (2009 steps, {p['collect_workers']} workers)",
                  f"{p['collect_day_2009_s'] / 60:.1f} min"))
-    rows.append(("paper campaign projected", f"{p['total_h']:.2f} h"))
+    rows.append(("paper campaign projected" + (" (measured learn day)" if p["learn_day_measured"] else ""),
+                 f"{p['total_h']:.2f} h"))
     return rows

@@ -11,7 +11,8 @@ def bench(json_out: Path | None = typer.Option(None, "--json", help="Write the r
           quick: bool = typer.Option(False, "--quick", help="Tiny sizes: checks the benchmark runs (seconds); "
                                                             "the figures are not representative."),
           learn_day: bool = typer.Option(False, "--learn-day", help="Also run and time one paper-scale learn "
-                                         "day (800 updates of both streams over 3,750 experiences; ~5 min).")) -> None:
+                                         "day (800 updates of both streams over 3,750 experiences; 5-10 min "
+                                         "on 2 cores).")) -> None:
     """Measure peak matmul, learner updates/s and MFU, decision latency, collection, logs, replay, memory,
     and project a paper-scale campaign's wall time. Prints a table; --json writes every figure."""
     from rich.console import Console
