@@ -88,6 +88,9 @@ def test_cache_round_trips_and_rejects_another_memory(memory: ReplayMemory) -> N
     assert back.get("gray", np.array([3, 1])).tolist() == [[3.0, 4.0], [1.0, 2.0]]
     with pytest.raises(ValueError):
         TargetCache(len(memory) + 1, ["gray"]).load(cache.tensors())
+    older = TargetCache(len(memory), ["gray"])  # a checkpoint written before the cache existed: start empty
+    older.load({})
+    assert not older.known.any()
 
 
 def test_gamma_zero_needs_no_successor(memory: ReplayMemory) -> None:
@@ -116,3 +119,20 @@ def test_prefetch_changes_nothing(memory: ReplayMemory) -> None:
     a, b = _day(memory, True), _day(memory, False)
     assert len(a[0]) == 6 and a[0] == b[0] and a[2] == b[2]
     assert a[1].keys() == b[1].keys() and all(torch.equal(a[1][k], b[1][k]) for k in a[1])
+
+
+def test_a_checkpoint_of_another_memory_is_refused_in_one_line(memory: ReplayMemory, tmp_path) -> None:
+    from mdarqn_cli.errors import DataError
+    from mdarqn_cli.protocol.stages.learn import _checkpoint, _restore
+
+    agent = DualStreamAgent(model="mdqn", seed=2)
+    cache = TargetCache(len(memory), ["gray", "depth"])
+    minibatch(memory, agent, cache, np.array([0, 3]), ["gray", "depth"], 4000)
+    path = tmp_path / "work" / "checkpoint.safetensors"
+    path.parent.mkdir()
+    _checkpoint(path, agent, 7, np.array([0, 3]), np.random.default_rng(1), 0, cache)
+    back = TargetCache(len(memory), ["gray", "depth"])
+    updates, rows, _, _ = _restore(path, DualStreamAgent(model="mdqn", seed=2), back)
+    assert updates == 7 and rows.tolist() == [0, 3] and back.known.tolist() == cache.known.tolist()
+    with pytest.raises(DataError, match="not this day's"):
+        _restore(path, DualStreamAgent(model="mdqn", seed=2), TargetCache(len(memory) - 1, ["gray", "depth"]))

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.errors import DataError
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
 from mdarqn_cli.seeding import rng_for
@@ -104,7 +105,9 @@ class TargetCache:
     def load(self, tensors: dict[str, Any]) -> None:
         """Restore `tensors()`; ValueError when they do not fit this memory (the checkpoint is not this day's)."""
         known = tensors.get("target.known")
-        if known is None or tuple(known.shape) != self.known.shape:
+        if known is None:  # a checkpoint from before the cache: start empty (the same y, computed again)
+            return
+        if tuple(known.shape) != self.known.shape:
             raise ValueError("target cache does not match the replay memory")
         self.known = known.numpy().astype(bool)
         for m in self.values:
@@ -221,7 +224,11 @@ def _restore(path: Path, agent, cache: TargetCache) -> tuple[int, np.ndarray, np
 
     t = load_file(str(path))
     agent.load_full_state({k[len("agent."):]: v for k, v in t.items() if k.startswith("agent.")})
-    cache.load({k[len("progress."):]: v for k, v in t.items() if k.startswith("progress.target.")})
+    try:
+        cache.load({k[len("progress."):]: v for k, v in t.items() if k.startswith("progress.target.")})
+    except ValueError as e:
+        raise DataError(f"{path}: {e}: this checkpoint is not this day's; delete {path.parent} to learn the "
+                        f"day from its start") from None
     bg = np.random.PCG64()
     bg.state = json.loads(bytes(t["progress.rng"].numpy()).decode())
     return (int(t["progress.updates"][0]), t["progress.rows"].numpy().copy(), np.random.Generator(bg),
