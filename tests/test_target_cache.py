@@ -11,10 +11,19 @@ import pytest
 import torch
 
 from mdarqn_cli.agent.agent import DualStreamAgent
-from mdarqn_cli.data.augment import make_plan, scale_into
+from mdarqn_cli.data.augment import make_plan, scale_into, to_network_input
 from mdarqn_cli.data.replay import ReplayMemory
-from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch, to_stream_batches
+from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch
 from tests.test_replay import write_log
+
+
+def to_stream_batches(raw: dict[str, np.ndarray], streams: list[str], depth_max_mm: int) -> dict[str, dict]:
+    """The learn stage's batches as first written (the reference): raw crops of s and s' scaled per stream."""
+    a = torch.from_numpy(np.asarray(raw["a"], dtype=np.int64))
+    r = torch.from_numpy(np.asarray(raw["r"], dtype=np.float32))
+    return {m: {"s": torch.from_numpy(to_network_input(raw[f"s_{m}"], m, depth_max_mm)),
+                "s_next": torch.from_numpy(to_network_input(raw[f"s_next_{m}"], m, depth_max_mm)),
+                "a": a, "r": r} for m in streams}
 
 
 def test_scale_into_hand_values() -> None:

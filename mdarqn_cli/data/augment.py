@@ -102,22 +102,18 @@ def crop_batch(frames: np.ndarray, x0: np.ndarray, y0: np.ndarray, mirror: np.nd
 
 
 def to_network_input(frames: np.ndarray, modality: str, depth_max_mm: int) -> np.ndarray:
-    """Scale cropped frames to float32 in [0, 1] (DESIGN section 4).
+    """Scale cropped frames to float32 in [0, 1] (DESIGN section 4), as a new array (see `scale_into`).
 
     Grey: v / 255. Depth (uint16 millimetres, 0 = no reading): min(d, depth_max_mm) / depth_max_mm.
     """
-    if modality == "gray":
-        return frames.astype(np.float32) * np.float32(1.0 / 255.0)
-    if modality == "depth":
-        d = np.minimum(frames, depth_max_mm).astype(np.float32)
-        d *= np.float32(1.0 / depth_max_mm)  # in place: a third pass over the batch costs ~2x (bench)
-        return d
-    raise ValueError(f"unknown modality {modality!r}")
+    out = np.empty(np.shape(frames), dtype=np.float32)
+    scale_into(out, frames, modality, depth_max_mm)
+    return out
 
 
 def scale_into(out: np.ndarray, frames: np.ndarray, modality: str, depth_max_mm: int) -> None:
-    """`out[...] = to_network_input(frames, ...)` without temporaries: the same float32 values, written
-    straight into `out` (float32, frames' shape). Grey: v * (1/255); depth: min(d, max) * (1/max)."""
+    """Write the network input of `frames` into `out` (float32, frames' shape) in one pass, without
+    temporaries; the one place the scaling is defined. Grey: v * (1/255); depth: min(d, max) * (1/max)."""
     if modality == "gray":
         np.multiply(frames, np.float32(1.0 / 255.0), out=out, dtype=np.float32)
     elif modality == "depth":

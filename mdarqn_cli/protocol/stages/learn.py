@@ -247,19 +247,6 @@ def build_memory(ctx):
     return memory
 
 
-def to_stream_batches(raw: dict[str, np.ndarray], streams: list[str], depth_max_mm: int) -> dict[str, dict]:
-    """Replay batch (raw crops of s and s') -> one scaled tensor batch per stream (the same experiences)."""
-    import torch
-
-    from mdarqn_cli.data.augment import to_network_input
-
-    a = torch.from_numpy(np.asarray(raw["a"], dtype=np.int64))
-    r = torch.from_numpy(np.asarray(raw["r"], dtype=np.float32))
-    return {m: {"s": torch.from_numpy(to_network_input(raw[f"s_{m}"], m, depth_max_mm)),
-                "s_next": torch.from_numpy(to_network_input(raw[f"s_next_{m}"], m, depth_max_mm)),
-                "a": a, "r": r} for m in streams}
-
-
 def run(ctx) -> dict[str, Any]:
     from mdarqn_cli.allocator import tune_allocator
 
