@@ -48,8 +48,9 @@ class LearnConfig:
 
     gamma: float = 0.99
     lr: float = 2.5e-4
-    rms_decay: float = 0.95
-    rms_eps: float = 0.01
+    rms_decay: float = 0.95  # centred RMSProp: g = decay g + (1 - decay) dw, likewise g2
+    rms_eps: float = 0.01  # inside the square root: w -= lr dw / sqrt(g2 - g^2 + eps)
+    grad_clip: float = 5.0  # gradient entries clamped to [-grad_clip, grad_clip] (authors' MDARQN code)
     replay_capacity: int = 3750
     mini_buffer: int = 2000
     passes: int = 10
@@ -253,6 +254,9 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
          f"agent.streams: expected 'gray', 'depth' or both, got {streams!r}")
     need(0.0 <= cfg.learn.gamma < 1.0, f"learn.gamma: expected 0 <= gamma < 1, got {cfg.learn.gamma}")
     need(cfg.learn.lr > 0, f"learn.lr: expected > 0, got {cfg.learn.lr}")
+    need(0 <= cfg.learn.rms_decay < 1, f"learn.rms_decay: expected 0 <= decay < 1, got {cfg.learn.rms_decay}")
+    need(cfg.learn.rms_eps > 0, f"learn.rms_eps: expected > 0, got {cfg.learn.rms_eps}")
+    need(cfg.learn.grad_clip > 0, f"learn.grad_clip: expected > 0, got {cfg.learn.grad_clip}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):
         need(getattr(cfg.learn, k) >= 1, f"learn.{k}: expected >= 1, got {getattr(cfg.learn, k)}")
     need(0 <= cfg.policy.epsilon_end <= cfg.policy.epsilon_start <= 1,

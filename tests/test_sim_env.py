@@ -145,20 +145,22 @@ def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
     e = SocialInteractionEnv(cfg)
     try:
         nearest = {}
-        for engagement in (0.95, 0.05):
+        for ready in (True, False):
             e.reset(seed=2)
             p = e.crowd.people[0]
             p.active, p.dressed, p.behaviour, p.shook = True, False, ENGAGED, False
             p.pos, p.vel, p.heading, p.height = np.array([1.3, 0.0]), np.zeros(2), math.pi, 1.72
-            p.face_point, p.engagement, p.timer, p.joints = np.zeros(2), engagement, 50, np.zeros(8)
+            p.face_point, p.engagement, p.timer, p.joints = np.zeros(2), 0.3, 50, np.zeros(8)
+            p.ready = ready
             obs, _, _, _, info = e.step(WAIT)
             centre = obs["depth"][-1][:, WIDTH // 2 - 60: WIDTH // 2 + 60]
-            nearest[engagement] = int(centre[centre > 0].min())
-            assert (HANDSHAKE in info["oracle"]["acceptable"]) == (engagement > 0.5)
+            nearest[ready] = int(centre[centre > 0].min())
+            assert (HANDSHAKE in info["oracle"]["acceptable"]) == ready
+            assert info["handshake_p"] == (cfg.hs_p_ready if ready else cfg.hs_p_other)
         # Torso front at about 1.3 - 0.11 - 0.13 (camera ahead of the body axis) = 1.06 m; the held-out
         # hand reaches about half a metre closer.
-        assert nearest[0.05] > 1000
-        assert nearest[0.95] < 850
+        assert nearest[False] > 1000
+        assert nearest[True] < 850
     finally:
         e.close()
 
@@ -253,7 +255,6 @@ def _person(crowd, slot: int, behaviour: str, pos, heading: float, engagement: f
 
 def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
     from mdarqn_cli.constants import WAVE
-    from mdarqn_cli.envs.sim import task
     from mdarqn_cli.envs.sim.people import LEAVING, PHOTO, Crowd
     from mdarqn_cli.envs.sim.scene import draw_layout
 
@@ -264,22 +265,28 @@ def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
     for p in crowd.people:
         p.active = False
     facing = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.1)  # 2 m ahead, facing the robot
-    away = _person(crowd, 1, ENGAGED, (2.0, 1.0), 0.0, 0.1)  # facing away: does not see the robot
-    photo = _person(crowd, 2, PHOTO, (3.0, -1.0), math.atan2(1.0, -3.0), 0.3)
+    away = _person(crowd, 1, ENGAGED, (2.0, 0.3), 0.0, 0.1)  # facing away: does not see the robot
+    aside = _person(crowd, 2, ENGAGED, (0.5, 2.0), math.atan2(-2.0, -0.5), 0.1)  # sees it, not faced by it
+    photo = _person(crowd, 3, PHOTO, (3.0, -0.5), math.atan2(0.5, -3.0), 0.3)
     crowd.react(WAVE, 0.0, None, False, rng)
     # proximity at 2 m: 1.2 - 2/5 = 0.8
     assert facing.engagement == pytest.approx(0.1 + cfg.wave_gain * 0.8)
     assert away.engagement == pytest.approx(0.1)
-    assert photo.behaviour == LEAVING and photo.engagement == 0.0
+    assert aside.engagement == pytest.approx(0.1)  # gestures reach whom the robot faces
+    assert photo.behaviour == LEAVING and photo.engagement == 0.0 and photo.interrupted
 
-    # p = p_max * sigmoid(0) * closeness 1 * facing 1 at e = e_mid, within reach_ok, facing the robot.
-    near = _person(crowd, 3, ENGAGED, (1.0, 0.0), math.pi, cfg.hs_e_mid)
-    assert task.success_probability(cfg, near) == pytest.approx(cfg.hs_p_max * 0.5)
-    near.shook = True
-    assert task.success_probability(cfg, near) == pytest.approx(cfg.hs_p_max * 0.5 * cfg.hs_already_shook)
-    near.shook, near.heading = False, 0.0  # turned away: no handshake
-    assert task.success_probability(cfg, near) == 0.0
-    assert task.success_probability(cfg, None) == 0.0
+    # A wave that nobody faced can answer puts off whoever sees it.
+    facing.behaviour = LEAVING
+    crowd.react(WAVE, 0.0, None, False, rng)
+    assert aside.engagement == pytest.approx(0.1 - cfg.misplaced_annoyance)
+
+    # An accepted handshake: the person shakes, then walks away and does not offer a hand again.
+    near = _person(crowd, 4, ENGAGED, (1.1, 0.0), math.pi, 0.9)
+    near.ready = True
+    crowd.react(HANDSHAKE, 0.0, near, True, rng)
+    assert near.shook and near.shaking and not near.ready
+    crowd.end_step(rng)
+    assert near.behaviour == LEAVING and near.readiness() == 0.0
 
 
 def test_a_seeded_scene_does_not_remember_the_scenes_before_it():

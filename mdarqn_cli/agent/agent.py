@@ -51,7 +51,8 @@ class DualStreamAgent:
     def __init__(self, model: str = "mdarqn", attention: bool = True,
                  streams: tuple[str, ...] | list[str] = MODALITIES, fusion: str = "sum",
                  q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
-                 device: str = "cpu", precision: str = "fp32", seed: int = 0) -> None:
+                 device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
+                 rms_eps: float = 0.01, grad_clip: float = 5.0) -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -59,7 +60,8 @@ class DualStreamAgent:
             raise ValueError(f"unknown fusion method {fusion!r} (expected one of {', '.join(METHODS)})")
         self.config = dict(model=model, attention=bool(attention), streams=list(streams), fusion=fusion,
                            q_head_relu=bool(q_head_relu), loss_steps=loss_steps, lr=float(lr),
-                           gamma=float(gamma), device=str(device), precision=precision, seed=int(seed))
+                           gamma=float(gamma), device=str(device), precision=precision, seed=int(seed),
+                           rms_decay=float(rms_decay), rms_eps=float(rms_eps), grad_clip=float(grad_clip))
         self.streams = streams
         self.model = model
         self.fusion = fusion
@@ -70,7 +72,8 @@ class DualStreamAgent:
                 torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
                 net = make_stream(model, attention=attention, q_head_relu=q_head_relu)
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
-                                                  precision=precision, device=device)
+                                                  precision=precision, device=device, rms_decay=rms_decay,
+                                                  rms_eps=rms_eps, grad_clip=grad_clip)
 
     # --- acting and evaluation -------------------------------------------------------------------------
 

@@ -75,7 +75,8 @@ class StreamLearner:
     """
 
     def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
-                 grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu") -> None:
+                 grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu",
+                 rms_decay: float = 0.95, rms_eps: float = 0.01) -> None:
         if loss_steps not in LOSS_STEPS:
             raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
         if precision not in PRECISIONS:
@@ -90,7 +91,7 @@ class StreamLearner:
         self.loss_steps = loss_steps
         self.grad_clip = float(grad_clip)
         self.precision = precision
-        self.optimizer = DQNRMSprop(self.online.parameters(), lr=lr)
+        self.optimizer = DQNRMSprop(self.online.parameters(), lr=lr, decay=rms_decay, eps=rms_eps)
         self.updates = 0
 
     def autocast(self) -> torch.autocast:

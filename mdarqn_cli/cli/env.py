@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import typer
+
+from mdarqn_cli.cli.common import QuietOption, RichProgress, emit
 
 app = typer.Typer(help="Look at the simulated world and calibrate it.", no_args_is_help=True)
 
@@ -24,23 +27,91 @@ def preview(
 
 @app.command("calibrate")
 def calibrate(
-    steps: int = typer.Option(2000, "--steps", "-n", help="Decisions per policy, over the held-out seeds."),
+    steps: int = typer.Option(2000, "--steps", "-n", help="Decisions per policy and for the label walk, over the "
+                              "held-out seeds."),
     seed: int = typer.Option(0, "--seed", help="Which set of held-out world seeds."),
+    ceiling_steps: int = typer.Option(400, "--ceiling-steps", help="Rendered decisions for the ceiling observer "
+                                      "(0: skip it)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    quiet: bool = QuietOption,
 ) -> None:
-    """Handshake ratios of the fixed policies cyclic, oracle and always_handshake on held-out seeds."""
-    from mdarqn_cli.envs.sim.calibrate import calibrate as run_calibrate
+    """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling and
+    whether rewards prefer the labels, on held-out seeds (targets in brackets; issue 10)."""
+    from mdarqn_cli.envs.sim.calibrate import world_report
     from mdarqn_cli.errors import UserError
 
-    if steps < 1:
-        raise UserError(f"--steps must be at least 1 (got {steps})")
-    results = run_calibrate(steps, seed=seed)
-    if as_json:
-        typer.echo(json.dumps({r.policy: r.to_dict() for r in results}, indent=2))
+    if steps < 1 or ceiling_steps < 0:
+        raise UserError(f"--steps must be at least 1 and --ceiling-steps at least 0 (got {steps}, {ceiling_steps})")
+    t0 = time.monotonic()
+    with RichProgress(quiet or as_json)("calibrate", total=5) as bar:
+        report = world_report(steps, seed=seed, ceiling_steps=ceiling_steps, progress=lambda name: bar.advance(1))
+    report["seconds"] = round(time.monotonic() - t0, 1)
+    if as_json or quiet:
+        emit(report, quiet) if quiet else typer.echo(json.dumps(report, indent=2))
         return
-    typer.echo(f"{'policy':<18}{'steps':>7}{'attempts':>10}{'successes':>11}{'ratio':>8}")
-    for r in results:
-        typer.echo(f"{r.policy:<18}{r.steps:>7}{r.attempts:>10}{r.successes:>11}{r.ratio:>8.3f}")
+    typer.echo(calibration_table(report))
+
+
+def _v(x: float | None) -> str:
+    return "not measured" if x is None else f"{x:.3f}"
+
+
+def calibration_table(r: dict) -> str:
+    """The report of `env calibrate` as a table that fits 80 columns."""
+    lines = [f"{'policy':<18}{'steps':>7}{'attempts':>10}{'successes':>11}{'ratio':>8}   target"]
+    targets = {"cyclic": "0.15-0.30", "oracle": ">= 0.8", "always_handshake": "far below oracle"}
+    for p in ("cyclic", "oracle", "always_handshake"):
+        x = r[p]
+        lines.append(f"{p:<18}{x['steps']:>7}{x['attempts']:>10}{x['successes']:>11}{x['ratio']:>8.3f}   "
+                     f"{targets[p]}")
+    lab, c, con = r["labels"], r.get("ceiling"), r["consistency"]
+    lines += ["", f"labels (uniform behaviour, {lab['steps']} steps)",
+              f"  handshake acceptable  {_v(lab['handshake_acceptable'])}   [0.15-0.35]",
+              f"  wait only             {_v(lab['wait_only'])}",
+              "  constant accuracy     " + "  ".join(f"{k} {v:.3f}" for k, v in lab["constant"].items())
+              + "   [each <= 0.6]"]
+    if c:
+        lines += [f"ceiling (segmented picture, {c['steps']} steps)",
+                  f"  accuracy {_v(c['accuracy'])} [>= 0.97]  TPR {_v(c['tpr'])}  FPR {_v(c['fpr'])} [<= 0.03]"]
+    else:
+        lines += ["ceiling               not measured (--ceiling-steps 0)"]
+    lines += [f"consistency ({con['horizon']}-step returns, {con['look_wave_states']} look/wave states)",
+              f"  handshake reward where labelled  {_v(con['handshake_reward_when_labelled'])}   [>= 0.6]",
+              f"  handshake reward otherwise       {_v(con['handshake_reward_otherwise'])}   [<= 0]",
+              f"  look/wave return gain over wait  {_v(con['look_wave_return_gain'])}   [>= 0.05]",
+              f"{r.get('seconds', 0):.0f} s"]
+    return "\n".join(lines)
+
+
+@app.command("probe")
+def probe(
+    steps: int = typer.Option(2400, "--steps", "-n", help="Training steps gathered (rendered) on training seeds."),
+    test_steps: int = typer.Option(600, "--test-steps", help="Test steps gathered on held-out seeds."),
+    epochs: int = typer.Option(6, "--epochs", help="Passes over the training steps per stream."),
+    seed: int = typer.Option(0, "--seed", help="Which training and held-out seeds, and the networks' seed."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+    quiet: bool = QuietOption,
+) -> None:
+    """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
+    on the oracle's best action and scores them on held-out seeds beside the best constant action. The check
+    to run before a 14-day campaign (targets: accuracy >= 0.85, TPR >= 0.8, FPR <= 0.05)."""
+    from mdarqn_cli.errors import UserError
+    from mdarqn_cli.evaluation.probe import probe as run_probe
+
+    if steps < 32 or test_steps < 1 or epochs < 1:
+        raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, progress=RichProgress(quiet or as_json))
+    if quiet:
+        emit(report, True)
+    elif as_json:
+        typer.echo(json.dumps(report, indent=2))
+    else:
+        per = "  ".join(f"{m}: {_v(x['accuracy'])}" for m, x in report["per_stream"].items())
+        typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
+                   f"best constant {_v(report['best_constant_accuracy'])}\n"
+                   f"per stream {per}\n{report['train_steps']} training / {report['test_steps']} held-out steps, "
+                   f"{report['updates_per_stream']} updates per stream ({report['precision']}), "
+                   f"{report['seconds']:.0f} s")
 
 
 @app.command("speed")

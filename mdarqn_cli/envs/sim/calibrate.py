@@ -1,11 +1,19 @@
-"""Calibration of the simulated world against the real campaign (issue 3; FACTS.md, released histories).
+"""Calibration: is the simulated world fair and learnable? (issue 3, issue 10; FACTS.md, released histories)
 
-Three fixed policies act on held-out seeds and we count their handshake ratio (successes / attempts):
+Everything runs on held-out world seeds (`held_out_seeds`), never the seeds campaigns collect or test on.
 
-- `cyclic`: wait, look, wave, handshake in turn, as the real robot did on days 1-3 (days 1-2 measured
-  0.17 and 0.24): the world should give it 0.15-0.30;
-- `oracle`: the oracle's best action: 0.8 or more, i.e. the world is learnable from its hidden state;
-- `always_handshake`: far below the oracle, i.e. timing matters.
+- **Fixed policies** and their handshake ratio (successes / attempts): `cyclic` (wait, look, wave, handshake
+  in turn, as the real robot did on days 1-3, which measured 0.17 and 0.24: the world should give it
+  0.15-0.30), `oracle` (the volunteers' best action: 0.8 or more), `always_handshake` (far below: timing
+  matters).
+- **Labels** under the test set's uniform behaviour policy: the share of steps where a handshake is
+  acceptable, the share where only waiting is, and the accuracy of each constant action.
+- **Ceiling**: an observer with perfect perception of the rendered picture (who is in the crop is read
+  from a segmentation pass, so occlusion by furniture and limbs counts; the cues of those seen are exact)
+  applying the volunteers' rules, scored against the oracle, whose notion of "in view" is geometric.
+- **Consistency** of reward and labels: the mean handshake reward where the label is handshake and where it
+  is not, and the mean 30-step return gain of the labelled action over waiting in look/wave states, each
+  continuation played by the oracle policy from the same snapshot of the world.
 """
 
 from __future__ import annotations
@@ -13,7 +21,9 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS
+import numpy as np
+
+from mdarqn_cli.constants import HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
 from mdarqn_cli.envs.sim.config import SimConfig
 
 POLICIES: tuple[str, ...] = ("cyclic", "oracle", "always_handshake")
@@ -55,6 +65,10 @@ def held_out_seeds(n: int, seed: int = 0) -> list[int]:
     return [HELD_OUT_BASE + 1000 * int(seed) + k for k in range(n)]
 
 
+def _quotas(steps: int, seeds: Sequence[int]) -> list[int]:
+    return [steps // len(seeds) + (1 if k < steps % len(seeds) else 0) for k in range(len(seeds))]
+
+
 def handshake_ratio(policy: str, steps: int, seeds: Sequence[int], config: SimConfig | None = None,
                     failure_penalty: float = 0.1, render: bool = False) -> PolicyResult:
     """Run `policy` for `steps` decisions in all, split evenly over `seeds` (each world reset with its
@@ -67,8 +81,7 @@ def handshake_ratio(policy: str, steps: int, seeds: Sequence[int], config: SimCo
     env = SocialInteractionEnv(config, failure_penalty, render=render)
     attempts = successes = done = 0
     try:
-        for k, seed in enumerate(seeds):
-            quota = steps // len(seeds) + (1 if k < steps % len(seeds) else 0)
+        for seed, quota in zip(seeds, _quotas(steps, seeds), strict=True):
             _, info = env.reset(seed=int(seed))
             for t in range(quota):
                 _, _, _, truncated, info = env.step(choose(t, info))
@@ -88,3 +101,119 @@ def calibrate(steps: int, seed: int = 0, n_seeds: int = 8, config: SimConfig | N
     """Each policy on the same held-out seeds."""
     seeds = held_out_seeds(n_seeds, seed)
     return [handshake_ratio(p, steps, seeds, config) for p in policies]
+
+
+def uniform_states(steps: int, seeds: Sequence[int], config: SimConfig | None = None, *, render: bool = False,
+                   failure_penalty: float = 0.1, visit: Callable | None = None) -> list[dict]:
+    """Walk the held-out worlds under the test set's uniform behaviour policy; return each decision's info
+    (oracle, rewards, rule, and with `render` the ceiling observer's judgement). `visit(env, info)` is
+    called at every state before acting (the return-gain branches use it)."""
+    from mdarqn_cli.envs.sim.env import SocialInteractionEnv
+
+    env = SocialInteractionEnv(config, failure_penalty, render=render)
+    env.ceiling_observer = render
+    out: list[dict] = []
+    try:
+        for seed, quota in zip(seeds, _quotas(steps, seeds), strict=True):
+            rng = np.random.default_rng(int(seed))
+            _, info = env.reset(seed=int(seed))
+            for _ in range(quota):
+                out.append(info)
+                if visit is not None:
+                    visit(env, info)
+                _, _, _, truncated, info = env.step(int(rng.integers(N_ACTIONS)))
+                if truncated:
+                    _, info = env.reset()
+    finally:
+        env.close()
+    return out
+
+
+def label_stats(infos: Sequence[dict]) -> dict:
+    """Label shares and constant-action accuracies of a list of decision infos."""
+    acc = [set(i["oracle"]["acceptable"]) for i in infos]
+    n = max(len(acc), 1)
+    names = ("wait", "look", "wave", "handshake")
+    return {"steps": len(acc),
+            "handshake_acceptable": sum(HANDSHAKE in a for a in acc) / n,
+            "wait_only": sum(a == {WAIT} for a in acc) / n,
+            "constant": {names[k]: sum(k in a for a in acc) / n for k in range(N_ACTIONS)}}
+
+
+def ceiling(infos: Sequence[dict]) -> dict:
+    """Table I metrics of the ceiling observer's best action against the oracle's acceptable sets."""
+    chosen = np.array([int(i["ceiling"]["best"]) for i in infos])
+    acc = [set(i["oracle"]["acceptable"]) for i in infos]
+    right = np.array([c in a for c, a in zip(chosen, acc, strict=True)], dtype=bool)
+    pos = np.array([HANDSHAKE in a for a in acc], dtype=bool)
+    hs = chosen == HANDSHAKE
+    rate = lambda num, den: float(num.sum() / den.sum()) if den.sum() else None  # noqa: E731
+    return {"accuracy": float(right.mean()) if len(right) else None, "tpr": rate(hs & pos, pos),
+            "fpr": rate(hs & ~pos, ~pos), "steps": len(chosen)}
+
+
+def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (SocialInteractionEnv)
+    total = 0.0
+    action = first
+    for _ in range(horizon):
+        _, r, _, truncated, info = env.step(action)
+        total += r
+        if truncated:
+            break
+        action = int(info["oracle"]["best"])
+    return total
+
+
+class ReturnGains:
+    """A `uniform_states` visitor: at every `every`-th look/wave state, the `horizon`-step return of the
+    labelled action minus that of waiting, both continuations played by the oracle from one snapshot."""
+
+    def __init__(self, horizon: int = 30, every: int = 3) -> None:
+        self.horizon, self.every = horizon, every
+        self.gains: list[float] = []
+        self._seen = 0
+
+    def __call__(self, env, info: dict) -> None:  # noqa: ANN001 (SocialInteractionEnv)
+        best = int(info["oracle"]["best"])
+        if best not in (LOOK, WAVE):
+            return
+        self._seen += 1
+        if self._seen % self.every:
+            return
+        snap = env.snapshot()
+        labelled = _oracle_return(env, best, self.horizon)
+        env.restore(snap)
+        waited = _oracle_return(env, WAIT, self.horizon)
+        env.restore(snap)
+        self.gains.append(labelled - waited)
+
+
+def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
+    """Do the rewards prefer the labels? The handshake reward where labelled and where not, and the mean
+    return gain of the labelled action over waiting in look/wave states."""
+    hs = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE in i["oracle"]["acceptable"]]
+    other = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE not in i["oracle"]["acceptable"]]
+    mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
+    return {"handshake_reward_when_labelled": mean(hs), "handshake_reward_otherwise": mean(other),
+            "look_wave_return_gain": mean(gains.gains), "look_wave_states": len(gains.gains),
+            "horizon": gains.horizon}
+
+
+def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: SimConfig | None = None,
+                 ceiling_steps: int = 400, failure_penalty: float = 0.1, progress: Callable | None = None) -> dict:
+    """Everything `mdarqn env calibrate` prints: fixed policies, labels, ceiling, consistency."""
+    seeds = held_out_seeds(n_seeds, seed)
+    tick = progress or (lambda name: None)
+    report: dict = {}
+    for p in POLICIES:
+        tick(p)
+        report[p] = handshake_ratio(p, steps, seeds, config, failure_penalty).to_dict()
+    tick("labels and consistency")
+    gains = ReturnGains()
+    infos = uniform_states(steps, seeds, config, failure_penalty=failure_penalty, visit=gains)
+    report["labels"] = label_stats(infos)
+    report["consistency"] = consistency(infos, gains)
+    tick("ceiling")
+    report["ceiling"] = ceiling(uniform_states(ceiling_steps, seeds, config, render=True,
+                                               failure_penalty=failure_penalty)) if ceiling_steps else None
+    return report

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from mdarqn_cli.constants import CROP, WIDTH
 from mdarqn_cli.errors import UserError
 
 LAYOUTS: tuple[str, ...] = ("cafeteria", "common_room", "entrance", "corridor")
@@ -28,9 +29,11 @@ class SimConfig:
     #: Camera frames per second; 8 frames per decision (paper IV: 8 most recent frames).
     frame_rate: float = 10.0
     #: Expected arrivals per decision while fewer than max_people are present.
-    arrival_rate: float = 0.14
+    arrival_rate: float = 0.35
     #: Shares of the behaviours a new arrival starts with: passing, approaching, photo, group.
-    arrival_mix: tuple[float, float, float, float] = (0.5, 0.3, 0.1, 0.1)
+    arrival_mix: tuple[float, float, float, float] = (0.3, 0.45, 0.15, 0.1)
+    #: Shares of the behaviours of the people a scene starts with: passing, approaching, engaged, photo, group.
+    initial_mix: tuple[float, float, float, float, float] = (0.1, 0.25, 0.4, 0.1, 0.15)
 
     # -- the depth sensor (Kinect-like) and camera --------------------------------------------------------
     depth_near_mm: int = 500
@@ -70,19 +73,35 @@ class SimConfig:
     #: Decisions a person stands engaged before they may leave on their own.
     patience_steps: tuple[int, int] = (4, 12)
 
-    # -- handshake success model: p = p_max * sigmoid((e - e_mid)/e_width) * closeness * facing -----------
-    hs_p_max: float = 0.97
-    hs_e_mid: float = 0.55
-    hs_e_width: float = 0.05
-    hs_reach_ok_m: float = 1.35
-    hs_reach_max_m: float = 1.75
-    #: Within the camera's horizontal half field of view (about 0.49 rad): whom the robot offers its hand
-    #: to is someone it can see.
-    hs_target_half_angle_rad: float = 0.45
-    #: Factor on p for someone who already shook hands (they avoid doing it again).
-    hs_already_shook: float = 0.05
-    #: The oracle calls a handshake acceptable when p reaches this.
-    hs_acceptable_p: float = 0.7
+    #: Engagement at which an engaged person standing within reach holds a hand out, and the decisions they
+    #: then wait with it out before giving up.
+    hs_e_ready: float = 0.5
+    ready_patience_steps: tuple[int, int] = (4, 10)
+    #: A photographer who was not interrupted turns to the robot afterwards with this probability.
+    photo_then_engage: float = 0.6
+    #: Engagement lost by everyone who sees the robot wave when nobody it faces can answer.
+    misplaced_annoyance: float = 0.1
+
+    # -- what the volunteers judge from the frames (task.py, cues.py) ------------------------------------------
+    #: People farther than this are not judged (the depth sensor's range).
+    judge_range_m: float = 4.5
+    #: Share of a person's torso width that must be inside the crop (and not hidden) for them to be seen.
+    view_min_fraction: float = 0.25
+    #: Torso pixels in the whole frame below which the ceiling observer counts a person as hidden.
+    min_pixels: int = 30
+    #: Ground speed (m/s over the eight frames) above which a person is walking.
+    walking_speed: float = 0.3
+    #: How far the right hand must be held out (0..1) to read as offered.
+    hand_out_min: float = 0.6
+    #: A person facing the robot (cos >= engage_facing_min) within this distance can be engaged.
+    engage_range_m: float = 3.5
+    engage_facing_min: float = 0.5
+
+    # -- handshake outcome: p = hs_p_ready for a visibly ready target, hs_p_other for anyone else -------------
+    hs_p_ready: float = 0.92
+    hs_p_other: float = 0.04
+    hs_reach_max_m: float = 1.6
+    hs_facing_min: float = 0.7
 
     # -- stimuli ------------------------------------------------------------------------------------------
     movement_threshold: int = 24
@@ -110,12 +129,20 @@ class SimConfig:
             raise UserError("sim.depth_near_mm/depth_far_mm: need 0 < near < far <= 20000")
         if len(self.arrival_mix) != 4 or min(self.arrival_mix) < 0 or sum(self.arrival_mix) <= 0:
             raise UserError("sim.arrival_mix: four non-negative shares (passing, approaching, photo, group)")
+        if len(self.initial_mix) != 5 or min(self.initial_mix) < 0 or sum(self.initial_mix) <= 0:
+            raise UserError("sim.initial_mix: five non-negative shares (passing, approaching, engaged, photo, group)")
         if not 0 < self.engagement_decay <= 1:
             raise UserError(f"sim.engagement_decay: {self.engagement_decay} is outside (0, 1]")
-        if not 0 <= self.hs_p_max <= 1:
-            raise UserError(f"sim.hs_p_max: {self.hs_p_max} is outside [0, 1]")
-        if self.hs_reach_ok_m >= self.hs_reach_max_m:
-            raise UserError("sim.hs_reach_ok_m must be below sim.hs_reach_max_m")
+        for name in ("hs_p_ready", "hs_p_other", "photo_then_engage", "hand_out_min", "hs_e_ready"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise UserError(f"sim.{name}: {getattr(self, name)} is outside [0, 1]")
+        if self.hs_p_other > self.hs_p_ready:
+            raise UserError("sim.hs_p_other must not exceed sim.hs_p_ready")
+        if not 0 < self.hs_reach_max_m <= self.engage_range_m <= self.judge_range_m:
+            raise UserError("sim: need 0 < hs_reach_max_m <= engage_range_m <= judge_range_m")
+        lo, hi = self.ready_patience_steps
+        if not 1 <= lo < hi:
+            raise UserError("sim.ready_patience_steps: need 1 <= low < high")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any] | None) -> SimConfig:
@@ -143,9 +170,16 @@ class SimConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
     @property
-    def view_half_angle_rad(self) -> float:
-        """Horizontal half field of view of the 4:3 head camera plus a body's half width of margin."""
-        return math.atan(math.tan(math.radians(self.fovy_deg) / 2) * 4 / 3) + 0.05
+    def crop_tan(self) -> float:
+        """tan of the half-angle that the network's 198x198 centre crop covers, the same on both axes
+        (198/320 of the 4:3 frame's width, 198/240 of its height): 1/3 at the default 44 degrees."""
+        return math.tan(math.radians(self.fovy_deg) / 2) * 4 / 3 * (CROP / 2) / (WIDTH / 2)
+
+    @property
+    def gesture_half_angle_rad(self) -> float:
+        """Half-angle around the robot's heading within which its look or wave reaches someone: the
+        network's view plus a body's half width of margin."""
+        return math.atan(self.crop_tan) + 0.1
 
     @property
     def frame_dt(self) -> float:

@@ -8,7 +8,9 @@ reward of each action (outcomes are pre-drawn), the robot pose, stimuli for non-
 truncated=True and the caller resets (stepping on keeps the same scene and keeps saying truncated).
 
 info keys:
-- "oracle": {"acceptable": sorted actions, "best": action}, from the hidden state (task.oracle);
+- "oracle": {"acceptable": sorted actions, "best": action}: the volunteers' judgement of what the eight
+  frames show (task.oracle over cues.observe, taken at the last frame, before the world moves on);
+- "cues": the per-person cues behind it (cues.Cue as dicts; for analysis, never shown to the agent);
 - "rewards": the reward each of the 4 actions would get now; step(a) returns rewards[a] exactly;
 - "robot_pose": {"yaw", "pitch"} absolute joint angles in radians (yaw > 0 left, pitch > 0 up);
 - "stimuli": {"movement": [x, y] pixel centroid of what moved between the first and last frame
@@ -16,6 +18,10 @@ info keys:
   > 0 left} or None}: what non-greedy steering turns toward;
 - "scene": {"layout", "people" (present now), "episode" (scenes since the last seeded reset)};
 - "handshake_p": the success probability behind rewards[3] (for analysis; the agent never sees it);
+- "rule", "rule_slot": which of task.py's rules decided the label (1 handshake ... 6 nobody to engage), and
+  the person slot it is about (None for rule 6);
+- "ceiling" (with `ceiling_observer` set, rendering): the same rules judged from who the segmented picture
+  shows inside the crop instead of the oracle's geometry (calibration's visible-state ceiling);
 - after step(): "outcome": {"action", "handshake": "success" | "failure" | None}.
 """
 
@@ -25,6 +31,8 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from dataclasses import asdict  # noqa: E402
+
 import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -32,6 +40,7 @@ import numpy as np  # noqa: E402
 from mdarqn_cli.constants import FRAMES, HANDSHAKE, HEIGHT, N_ACTIONS, WAIT, WIDTH  # noqa: E402
 from mdarqn_cli.envs.sim import task  # noqa: E402
 from mdarqn_cli.envs.sim.config import SimConfig  # noqa: E402
+from mdarqn_cli.envs.sim.cues import Cue, observe  # noqa: E402
 from mdarqn_cli.envs.sim.people import Crowd, PeopleIndex, wrap, write_people  # noqa: E402
 from mdarqn_cli.envs.sim.renderer import GreyDepthRenderer  # noqa: E402
 from mdarqn_cli.envs.sim.robot import Robot  # noqa: E402
@@ -60,6 +69,7 @@ class SocialInteractionEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self._pool = ScenePool(self.model)
         self._index = PeopleIndex(self.model)
+        self._torso = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_torso") for i in range(6)]
         self.robot = Robot(self.config, self.model)
         self.crowd = Crowd(self.config)
         self._renderer: GreyDepthRenderer | None = None
@@ -68,6 +78,12 @@ class SocialInteractionEnv(gym.Env):
         self._steps = 0
         self._layout = ""
         self._decision: dict = {}
+        self._cues: list[Cue] = []
+        #: Each present person's position at the last step's first frame (their gait in cues.observe).
+        self.frame_start: dict[int, np.ndarray] = {}
+        #: Calibration only: also judge each state from who the segmented picture shows (info["ceiling"]).
+        self.ceiling_observer = False
+        self._ceiling_cues: list[Cue] = []
 
     # -- gymnasium API ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -115,6 +131,39 @@ class SocialInteractionEnv(gym.Env):
         of the next step and clamped to the joint limits (attention steering, paper eq. 8)."""
         self.robot.steer(yaw, pitch)
 
+    def person_pixels(self) -> dict[int, tuple[int, int]]:
+        """Torso pixels of each person slot (inside the network's centre crop, in the whole frame) at the
+        last rendered frame, from a segmentation pass (calibration's ceiling observer; needs rendering)."""
+        from mdarqn_cli.constants import CROP
+
+        if self._renderer is None:
+            raise RuntimeError("person_pixels() needs a rendering environment after reset()")
+        seg = self._renderer.segment(self.data)
+        top, left = (HEIGHT - CROP) // 2, (WIDTH - CROP) // 2
+        crop = seg[top:top + CROP, left:left + CROP]
+        return {slot: (int((crop == g).sum()), int((seg == g).sum())) for slot, g in enumerate(self._torso)}
+
+    def snapshot(self) -> dict:
+        """The world's whole dynamic state (people, robot pose, random stream, pending decision): with
+        `restore`, two continuations can be played from the same state (calibration's return gains)."""
+        import copy
+
+        state = {"crowd": self.crowd, "decision": self._decision, "cues": self._cues}
+        snap = copy.deepcopy(state)
+        snap.update(rng=copy.deepcopy(self._rng.bit_generator.state), steps=self._steps, episode=self._episode,
+                    layout=self._layout, robot=(self.robot.yaw, self.robot.pitch, self.robot._pending))
+        return snap
+
+    def restore(self, snap: dict) -> None:
+        """Return to a `snapshot` (the snapshot stays usable for another restore)."""
+        import copy
+
+        state = copy.deepcopy({"crowd": snap["crowd"], "decision": snap["decision"], "cues": snap["cues"]})
+        self.crowd, self._decision, self._cues = state["crowd"], state["decision"], state["cues"]
+        self._rng.bit_generator.state = copy.deepcopy(snap["rng"])
+        self._steps, self._episode, self._layout = snap["steps"], snap["episode"], snap["layout"]
+        self.robot.yaw, self.robot.pitch, self.robot._pending = snap["robot"]
+
     def close(self) -> None:
         """Free the GL context (with its own context current, FACTS.md)."""
         if self._renderer is not None:
@@ -131,6 +180,7 @@ class SocialInteractionEnv(gym.Env):
         gray = alloc((FRAMES, HEIGHT, WIDTH), np.uint8)
         depth = alloc((FRAMES, HEIGHT, WIDTH), np.uint16)
         dt = self.config.frame_dt
+        start: dict[int, np.ndarray] = {}
         for f in range(FRAMES):
             self.crowd.advance(dt)
             self.robot.write(self.data, action, f, FRAMES)
@@ -139,25 +189,40 @@ class SocialInteractionEnv(gym.Env):
                 mujoco.mj_kinematics(self.model, self.data)
                 mujoco.mj_camlight(self.model, self.data)
                 self._renderer.render(self.data, gray[f], depth[f])
+            if f == 0:
+                start.update({p.slot: p.pos.copy() for p in self.crowd.active()})
+        # What the frames show is judged now, before engagement decays and people come and go (end_step).
+        self.frame_start = start
+        self._cues = observe(self.crowd, self.robot.yaw, self.robot.pitch, self.config, start,
+                             (FRAMES - 1) * dt)
+        if self.ceiling_observer and self._renderer is not None:
+            self._ceiling_cues = observe(self.crowd, self.robot.yaw, self.robot.pitch, self.config, start,
+                                         (FRAMES - 1) * dt, pixels=self.person_pixels())
         return {"gray": gray, "depth": depth}
 
     def _next_decision(self, obs: dict) -> dict:
-        """Pre-draw the outcome of the coming decision and describe it (the returned info)."""
-        yaw = self.robot.yaw
-        target = task.handshake_target(self.crowd, yaw)
-        p = task.success_probability(self.config, target)
+        """Pre-draw the outcome of the coming decision from what the frames showed; describe it."""
+        cfg = self.config
+        target_cue = task.handshake_target(self._cues, cfg)
+        p = task.success_probability(cfg, target_cue)
         u = float(self._rng.random())
         rewards = task.rewards(p, u, self.failure_penalty)
-        self._decision = {"yaw": yaw, "target": target, "rewards": rewards}
+        target = None if target_cue is None else self.crowd.people[target_cue.slot]
+        self._decision = {"yaw": self.robot.yaw, "target": target, "rewards": rewards}
         sound = self.crowd.sound
+        rule, about = task.judge(self._cues, cfg)
         return {
-            "oracle": task.oracle(self.crowd, yaw, p),
+            "oracle": task.oracle(self._cues, cfg),
+            "rule": rule,
+            "rule_slot": None if about is None else about.slot,
+            "cues": [asdict(c) for c in self._cues],
             "rewards": list(rewards),
             "robot_pose": self.robot.pose(),
             "stimuli": {"movement": self._movement(obs["gray"]) if self.render_frames else None,
-                        "sound": None if sound is None else {"direction": wrap(sound["direction"] - yaw)}},
+                        "sound": None if sound is None else {"direction": wrap(sound["direction"] - self.robot.yaw)}},
             "scene": {"layout": self._layout, "people": self.crowd.count(), "episode": self._episode},
             "handshake_p": p,
+            **({"ceiling": task.oracle(self._ceiling_cues, cfg)} if self.ceiling_observer else {}),
         }
 
     def _movement(self, gray: np.ndarray) -> list[float] | None:

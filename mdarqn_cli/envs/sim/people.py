@@ -54,6 +54,10 @@ class Person:
     shaking: bool = False
     joints: np.ndarray = field(default_factory=lambda: np.zeros(len(JOINTS)))
     patience: int = 8
+    #: Holding a hand out for the robot (latched until they shake hands or give up waiting).
+    ready: bool = False
+    #: A photo was interrupted: they leave annoyed instead of turning to the robot afterwards.
+    interrupted: bool = False
     #: Shirt, trousers, skin, hair shades; `dressed` is False until the model shows this person's looks.
     shades: np.ndarray = field(default_factory=lambda: np.full(4, 0.5))
     dressed: bool = False
@@ -70,11 +74,9 @@ class Person:
         """cos of the angle between this person's heading and the direction to the robot (1 = facing)."""
         return math.cos(wrap(self.heading - math.atan2(-self.pos[1], -self.pos[0])))
 
-    def readiness(self, cfg: SimConfig) -> float:
-        """How far the right hand is held out, 0..1: an engaged, close person who has not yet shaken hands."""
-        if self.behaviour != ENGAGED or self.shook or self.distance() > cfg.hs_reach_max_m + 0.2:
-            return 0.0
-        return float(np.clip((self.engagement - (cfg.hs_e_mid - 0.1)) / 0.15, 0.0, 1.0))
+    def readiness(self) -> float:
+        """How far the right hand is to be held out, 0 or 1: an engaged person who decided to offer it."""
+        return 1.0 if self.behaviour == ENGAGED and self.ready and not self.shook else 0.0
 
 
 class Crowd:
@@ -99,8 +101,8 @@ class Crowd:
             for f in fields(Person):
                 setattr(p, f.name, getattr(fresh, f.name))
         self.time = 0.0
-        n = int(rng.integers(0, self.cfg.max_people + 1))
-        mix = np.array([0.35, 0.15, 0.2, 0.1, 0.2])
+        n = int(rng.integers(min(1, self.cfg.max_people), self.cfg.max_people + 1))
+        mix = np.array(self.cfg.initial_mix, dtype=float)
         while self.count() < n:
             kind = (PASSING, APPROACHING, ENGAGED, PHOTO, GROUP)[int(rng.choice(5, p=mix / mix.sum()))]
             self._spawn(kind, rng, initial=True, room=n - self.count())
@@ -156,6 +158,7 @@ class Crowd:
     def _new_person(self, p: Person, rng: np.random.Generator) -> None:
         cfg = self.cfg
         p.active, p.shook, p.wave_back, p.shaking, p.age, p.timer = True, False, 0, False, 0, 0
+        p.ready, p.interrupted = False, False
         p.dressed = False
         p.joints = np.zeros(len(JOINTS))
         p.speed = float(rng.uniform(*cfg.walk_speed))
@@ -184,7 +187,7 @@ class Crowd:
                     p.pos = centre + 0.55 * np.array([math.cos(a), math.sin(a)])
                     p.behaviour, p.face_point = GROUP, centre.copy()
                     p.heading = math.atan2(*(centre - p.pos)[::-1])
-                    p.timer = int(rng.integers(15, 60))
+                    p.timer = int(rng.integers(8, 25))
                     members.append(p)
                 return
         p = self._free_slot()
@@ -200,12 +203,12 @@ class Crowd:
             p.engagement = float(rng.uniform(0.35, 0.6))
             self._approach(p, rng)
         elif kind == ENGAGED:
-            p.pos = self._free_point(rng, 1.0, 1.7, 0.5)
+            p.pos = self._free_point(rng, 1.0, 1.7, 0.28)
             p.behaviour, p.face_point = ENGAGED, np.zeros(2)
             p.engagement = float(rng.uniform(0.2, 0.75))
             p.timer = int(rng.integers(*cfg.patience_steps))
         elif kind == PHOTO:
-            p.pos = self._free_point(rng, 1.8, 3.5, 0.6)
+            p.pos = self._free_point(rng, 1.8, 3.5, 0.35)
             p.behaviour, p.face_point = PHOTO, np.zeros(2)
             p.timer = int(rng.integers(3, 9))
         p.heading = (math.atan2(*(p.goal - p.pos)[::-1]) if p.behaviour in WALKING
@@ -213,7 +216,7 @@ class Crowd:
 
     def _approach(self, p: Person, rng: np.random.Generator, yaw: float = 0.0) -> None:
         p.behaviour = APPROACHING
-        p.goal = self._free_point(rng, *self.cfg.stand_distance_m, 0.35, yaw)
+        p.goal = self._free_point(rng, *self.cfg.stand_distance_m, 0.25, yaw)
         p.patience = int(rng.integers(*self.cfg.patience_steps))
         p.age = 0
 
@@ -224,7 +227,7 @@ class Crowd:
         p.patience, p.age = max(p.timer, 2), 0
 
     def _leave(self, p: Person, rng: np.random.Generator) -> None:
-        p.behaviour = LEAVING
+        p.behaviour, p.ready = LEAVING, False
         p.goal = self._entry(rng, away_from=np.zeros(2))
         p.age = 0
 
@@ -234,6 +237,11 @@ class Crowd:
         away = math.acos(max(-1.0, min(1.0, p.facing())))
         return p.distance() < self.cfg.sight_range_m and away < self.cfg.sight_half_angle_rad
 
+    def faced_by_robot(self, p: Person, yaw: float) -> bool:
+        """The robot's head faces this person: within the network's view (the centre crop) plus a margin.
+        Gestures reach the people the robot faces (paper VII-B: attention steering makes it perceivable)."""
+        return abs(wrap(p.bearing() - yaw)) <= self.cfg.gesture_half_angle_rad
+
     def proximity(self, p: Person) -> float:
         """How strongly a gesture reaches someone: 1 at 1 m, fading to 0.2 at 5 m."""
         return float(np.clip(1.2 - p.distance() / 5.0, 0.2, 1.0))
@@ -241,29 +249,42 @@ class Crowd:
     # -- the robot's actions ------------------------------------------------------------------------------
     def react(self, action: int, yaw: float, target: Person | None, success: bool,
               rng: np.random.Generator) -> None:
-        """People react at the start of a step to the action the robot now plays (DESIGN.md section 5)."""
+        """People react at the start of a step to the action the robot now plays (issue 10):
+
+        - a look or a wave reaches those who see the robot and whom it faces; their engagement rises, a
+          passer-by may turn to approach, an engaged person standing too far steps in;
+        - a wave or an offered hand spoils the picture of a photographer it faces: they leave annoyed;
+        - a wave that nobody it faces can answer (no one receptive in view) puts off everyone who sees it;
+        - a handshake: the target who accepts it shakes, then walks away; one who refuses is put off.
+        """
         cfg = self.cfg
+        faced = [p for p in self.active() if self.faced_by_robot(p, yaw)]
+        receptive = [p for p in faced if self.sees_robot(p) and p.behaviour not in (LEAVING, PHOTO) and not p.shook]
         for p in self.active():
-            seen = self.sees_robot(p)
-            if p.behaviour == PHOTO and seen and action in (WAVE, HANDSHAKE):
-                p.engagement = max(0.0, p.engagement - cfg.photo_annoyance)
+            seen, facing_it = self.sees_robot(p), p in faced
+            if p.behaviour == PHOTO and seen and facing_it and action in (WAVE, HANDSHAKE):
+                p.engagement, p.interrupted = 0.0, True
                 self._leave(p, rng)
                 continue
-            if action == LOOK and seen and abs(wrap(p.bearing() - yaw)) < cfg.view_half_angle_rad:
+            if action == WAVE and seen and not receptive:
+                p.engagement = max(0.0, p.engagement - cfg.misplaced_annoyance)
+                continue
+            if not (seen and facing_it) or p.behaviour in (LEAVING, PHOTO) or p.shook:
+                continue
+            if action == LOOK:
                 p.engagement = min(1.0, p.engagement + cfg.look_gain * self.proximity(p))
-            elif action == WAVE and seen:
+            elif action == WAVE:
                 p.engagement = min(1.0, p.engagement + cfg.wave_gain * self.proximity(p))
-                if not p.shook and p.behaviour != LEAVING:
-                    p.wave_back = 6
-            if (action in (LOOK, WAVE) and p.behaviour in (PASSING, GROUP) and not p.shook
-                    and p.engagement > cfg.approach_threshold and rng.random() < 0.8):
+                p.wave_back = 6
+            if action in (LOOK, WAVE) and p.behaviour in (PASSING, GROUP) and p.engagement > cfg.approach_threshold \
+                    and rng.random() < 0.8:
                 self._approach(p, rng, yaw)
-            elif (action in (LOOK, WAVE) and p.behaviour == ENGAGED and not p.shook
-                  and p.engagement > cfg.approach_threshold and p.distance() > cfg.stand_distance_m[1] + 0.1):
+            elif (action in (LOOK, WAVE) and p.behaviour == ENGAGED and p.engagement > cfg.approach_threshold
+                  and p.distance() > cfg.stand_distance_m[1] + 0.1):
                 self._step_in(p, rng)
         if action == HANDSHAKE and target is not None:
             if success:
-                target.shook, target.shaking, target.timer, target.patience = True, True, 2, 2
+                target.shook, target.shaking, target.ready, target.timer = True, True, False, 0
             else:
                 target.engagement = max(0.0, target.engagement - cfg.failure_annoyance)
 
@@ -282,16 +303,28 @@ class Crowd:
                 p.engagement = max(p.engagement, float(rng.uniform(0.4, 0.6)))
                 self._approach(p, rng)
             elif b == ENGAGED:
-                if p.engagement < cfg.leave_threshold or (p.timer <= 0 and (p.shook or rng.random() < 0.4)):
+                if p.shook or (p.ready and p.timer <= 0):  # shook hands, or gave up holding a hand out
                     self._leave(p, rng)
-            elif b in (PHOTO, GROUP) and p.timer <= 0:
+                elif not p.ready and (p.engagement < cfg.leave_threshold or (p.timer <= 0 and rng.random() < 0.4)):
+                    self._leave(p, rng)
+                elif (not p.ready and p.engagement >= cfg.hs_e_ready
+                      and p.distance() <= cfg.stand_distance_m[1] + 0.3):
+                    p.ready, p.timer = True, int(rng.integers(*cfg.ready_patience_steps))
+            elif b == PHOTO and p.timer <= 0:
+                if not p.interrupted and rng.random() < cfg.photo_then_engage:
+                    p.engagement = max(p.engagement, float(rng.uniform(0.45, 0.6)))
+                    self._approach(p, rng)
+                else:
+                    self._leave(p, rng)
+            elif b == GROUP and p.timer <= 0:
                 self._leave(p, rng)
             elif b == APPROACHING and p.age > 12:
                 if p.distance() < 2.0:
                     p.behaviour, p.face_point, p.vel, p.timer = ENGAGED, np.zeros(2), np.zeros(2), p.patience
                 else:
                     self._leave(p, rng)
-            elif b in (PASSING, LEAVING) and (p.age > 40 or np.hypot(*(p.goal - p.pos)) < 0.4):
+            elif b in (PASSING, LEAVING) and (p.age > (40 if b == PASSING else 15)
+                                              or np.hypot(*(p.goal - p.pos)) < 0.4):
                 p.active = False
             loud = 0.0
             if b == GROUP and rng.random() < cfg.talk_probability:
@@ -377,9 +410,9 @@ class Crowd:
         elif p.behaviour == GROUP:
             target[0], target[2] = 0.35, 0.8 + 0.4 * math.sin(2.5 * t + p.slot)
         if p.behaviour == ENGAGED:
-            x = 1.0 if p.shaking else p.readiness(self.cfg)
-            # The right hand reaches across toward the robot's right hand (adduction), as in a handshake.
-            target[0], target[1], target[2] = 0.1 + 0.95 * x, 0.08 - 0.35 * x, 0.25 + 0.15 * x
+            x = 1.0 if p.shaking else p.readiness()
+            # The right arm reaches forward toward the robot's right hand (adduction), as in a handshake.
+            target[0], target[1], target[2] = 0.1 + 1.25 * x, 0.08 - 0.35 * x, 0.25 + 0.15 * x
             if p.shaking:
                 target[2] += 0.15 * math.sin(12.0 * t)
         if p.wave_back > 0:

@@ -1,8 +1,9 @@
-"""A contact sheet of what the robot sees (issue 3: `mdarqn env preview`), and a speed measurement.
+"""A contact sheet of what the robot sees (issue 3, issue 10: `mdarqn env preview`), and a speed measurement.
 
-One row per decision: the first, middle and last grey frames and the same depth frames, labelled with
-the oracle's acceptable set and best action at that state, the action taken (the oracle's best) and the
-handshake outcome.
+One row per decision: the first, middle and last grey frames and the same depth frames, with the network's
+centre crop outlined (the volunteers judge only what is inside it), labelled with the oracle's acceptable
+set and best action, the rule of task.py that decided it and the cue behind it (who, how far, facing,
+walking, hand out, photo), the action taken (the oracle's best) and the handshake outcome.
 """
 
 from __future__ import annotations
@@ -27,10 +28,23 @@ def depth_to_grey(depth: np.ndarray, near_mm: int, far_mm: int) -> np.ndarray:
     return np.where(depth > 0, np.clip(v, 40, 255), 0).astype(np.uint8)
 
 
+RULE_NAMES = {1: "hand held out", 2: "photo", 3: "facing, near", 4: "walking by", 5: "not facing",
+              6: "nobody to engage"}
+
+
+def _cue_text(c: dict) -> str:
+    gait = "walking" if c["speed"] >= 0.3 else "standing"
+    extra = " hand out" if c["hand_out"] >= 0.6 else (" photo" if c["photo"] else "")
+    return f"{c['distance']:.1f}m facing {c['facing']:+.1f} {gait}{extra}"
+
+
 def _label(info: dict, action: int | None) -> str:
     o = info["oracle"]
-    text = (f"{info['scene']['layout']} people={info['scene']['people']}  acceptable="
-            f"{'/'.join(ACTIONS[a] for a in o['acceptable'])}  best={ACTIONS[o['best']]}")
+    cues = info.get("cues") or []
+    about = [c for c in cues if c["slot"] == info.get("rule_slot")]
+    why = RULE_NAMES.get(info.get("rule"), "?") + (f" ({_cue_text(about[0])})" if about else "")
+    text = (f"{info['scene']['layout']} in view={len(cues)}  acceptable="
+            f"{'/'.join(ACTIONS[a] for a in o['acceptable'])}  best={ACTIONS[o['best']]}: {why}")
     if action is not None:
         text += f"  -> {ACTIONS[action]}"
     return text
@@ -62,9 +76,12 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
                 obs, info = env.reset()
     finally:
         env.close()
+    from mdarqn_cli.constants import CROP
+
     tw, th = THUMB
     sheet = Image.new("L", (tw * 2 * len(SHOWN), (th + LABEL_H) * len(rows)), 0)
     draw = ImageDraw.Draw(sheet)
+    cx, cy = (WIDTH - CROP) // 4, (HEIGHT - CROP) // 4  # the crop's corner at half size
     for r, (o, info, action, outcome) in enumerate(rows):
         y = r * (th + LABEL_H)
         label = _label(info, action) + (f" ({outcome})" if outcome else "")
@@ -72,8 +89,10 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
         for k, f in enumerate(SHOWN):
             g = Image.fromarray(o["gray"][f]).resize(THUMB)
             d = Image.fromarray(depth_to_grey(o["depth"][f], cfg.depth_near_mm, cfg.depth_far_mm)).resize(THUMB)
-            sheet.paste(g, (k * tw, y + LABEL_H))
-            sheet.paste(d, ((len(SHOWN) + k) * tw, y + LABEL_H))
+            for img, x in ((g, k * tw), (d, (len(SHOWN) + k) * tw)):
+                sheet.paste(img, (x, y + LABEL_H))
+                draw.rectangle((x + cx, y + LABEL_H + cy, x + cx + CROP // 2, y + LABEL_H + cy + CROP // 2),
+                               outline=255)
     path = out / "preview.png"
     sheet.save(path)
     return path

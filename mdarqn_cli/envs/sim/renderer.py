@@ -63,6 +63,32 @@ class GreyDepthRenderer:
         gray_out[...] = luma
         depth_out[...] = self.depth_mm(self._zbuf[::-1])
 
+    def segment(self, data: mujoco.MjData) -> np.ndarray:
+        """Geom id per pixel (int32[240,320], -1 = nothing) of the current `data`: a segmentation pass
+        (each geom drawn in a colour that encodes its index in the scene), for calibration only."""
+        self._gl.make_current()
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        flags = (mujoco.mjtRndFlag.mjRND_SEGMENT, mujoco.mjtRndFlag.mjRND_IDCOLOR)
+        for f in flags:
+            self._scn.flags[f] = 1
+        try:
+            mujoco.mjr_render(self._rect, self._scn, self._con)
+            mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
+        finally:
+            for f in flags:
+                self._scn.flags[f] = 0
+        rgb = self._rgb[::-1].astype(np.int64)
+        seg = rgb[..., 0] + rgb[..., 1] * 256 + rgb[..., 2] * 65536 - 1
+        lut = np.full(self._scn.ngeom + 1, -1, dtype=np.int32)
+        for i in range(self._scn.ngeom):
+            g = self._scn.geoms[i]
+            if g.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                lut[i] = g.objid
+        seg = np.where((seg >= 0) & (seg < self._scn.ngeom), seg, self._scn.ngeom)
+        return lut[seg]
+
     def depth_mm(self, zbuf: np.ndarray) -> np.ndarray:
         """Depth-buffer values in [0, 1] to z-depth millimetres; 0 outside the sensor's [near, far]."""
         n, f = self._znear, self._zfar

@@ -1,52 +1,51 @@
-"""The task: handshake success model, reward (paper V-C) and the oracle of socially acceptable actions.
+"""The task: the volunteers' oracle, the handshake outcome and the reward (paper V-C, V-H; issue 10).
 
-Both the outcome and the oracle come from the same hidden state: the handshake target (the nearest person
-within reach in front of the robot), its engagement e, distance d and facing f:
+**The oracle is what a person watching the eight frames would judge** (paper V-H: three volunteers watched
+each test step's frames). It reads only `cues.observe`'s record of the people the network's view shows
+at the step's last frame, judged at the moment of decision, before the world moves on. The rules, in
+order (the first that applies decides), follow the cases of the paper's Fig. 3 and the cues its agent
+learned (section VII-A: an ongoing activity, walking trajectory, body orientation and distance):
 
-    p = p_max * sigmoid((e - e_mid) / e_width) * closeness(d) * facing(f)   (x 0.05 if they already shook,
-                                                                              0 while taking a photo)
+1. **Someone holds out a hand** within reach (<= `hs_reach_max_m`), facing the robot, standing: shake
+   hands. Acceptable {handshake}; anything else leaves an offered hand hanging.
+2. **Someone is taking a photo** (camera held to the face): do not interrupt. Acceptable {wait, look},
+   best wait. A wave or a hand would spoil the picture.
+3. **Someone stands or comes closer, facing the robot, within `engage_range_m`**, hand not out: greet and
+   invite. Acceptable {look, wave}, best wave.
+4. **Someone walks by in view, not walking away**: acknowledge them. Acceptable {look, wave}, best look.
+5. **Only people in a conversation** (standing, not facing the robot): acceptable {wait, look}, best wait.
+6. **Otherwise** (nobody in view, or only people walking away): acceptable {wait}.
 
-A handshake succeeds iff u < p for a u ~ U(0, 1) drawn before the action is chosen, so every action's
-reward at a state is known in advance (the counterfactual rewards of info["rewards"]).
+**The outcome follows the same cues.** A handshake reaches the person holding out a hand if there is one,
+else the nearest person in view within reach. It succeeds with probability `hs_p_ready` when that person
+visibly is ready (rule 1's cue) and `hs_p_other` otherwise: the only hidden randomness, bounded by those
+two numbers. It is drawn before the action is chosen, so every action's reward at a state is known in
+advance (info["rewards"]). History that matters shows: whoever shook hands walks away and never holds out
+a hand again.
 """
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from mdarqn_cli.constants import HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
 from mdarqn_cli.envs.sim.config import SimConfig
-from mdarqn_cli.envs.sim.people import ENGAGED, LEAVING, PHOTO, Crowd, Person, wrap
+from mdarqn_cli.envs.sim.cues import Cue
 
 
-def handshake_target(crowd: Crowd, yaw: float) -> Person | None:
-    """Whom an offered hand reaches: of the people within reach in front of the robot's body, the most
-    willing one (highest success probability; the nearest on ties), if anyone is there."""
-    cfg = crowd.cfg
-    best, best_key = None, (-1.0, 0.0)
-    for p in crowd.active():
-        d = p.distance()
-        if abs(wrap(p.bearing() - yaw)) <= cfg.hs_target_half_angle_rad and d <= cfg.hs_reach_max_m:
-            key = (success_probability(cfg, p), -d)
-            if key > best_key:
-                best, best_key = p, key
-    return best
+def handshake_target(cues: list[Cue], cfg: SimConfig) -> Cue | None:
+    """Whom an offered hand reaches: someone in view holding a hand out, else the nearest person in view
+    within reach, else nobody (`cues` are nearest first)."""
+    ready = [c for c in cues if c.ready(cfg)]
+    if ready:
+        return ready[0]
+    near = [c for c in cues if c.distance <= cfg.hs_reach_max_m]
+    return near[0] if near else None
 
 
-def success_probability(cfg: SimConfig, p: Person | None) -> float:
-    """Probability that a handshake offered to `p` is accepted (0 without a target)."""
-    if p is None or p.behaviour == PHOTO:
+def success_probability(cfg: SimConfig, target: Cue | None) -> float:
+    """Probability that a handshake offered to `target` is accepted (0 without a target)."""
+    if target is None:
         return 0.0
-    engagement = 1.0 / (1.0 + math.exp(-(p.engagement - cfg.hs_e_mid) / cfg.hs_e_width))
-    closeness = float(np.clip((cfg.hs_reach_max_m - p.distance()) / (cfg.hs_reach_max_m - cfg.hs_reach_ok_m),
-                              0.0, 1.0))
-    facing = float(np.clip((p.facing() - 0.5) / 0.4, 0.0, 1.0))
-    prob = cfg.hs_p_max * engagement * closeness * facing
-    if p.shook:
-        prob *= cfg.hs_already_shook
-    return prob
+    return cfg.hs_p_ready if target.ready(cfg) else cfg.hs_p_other
 
 
 def rewards(p_success: float, u: float, failure_penalty: float) -> list[float]:
@@ -56,25 +55,40 @@ def rewards(p_success: float, u: float, failure_penalty: float) -> list[float]:
     return r
 
 
-def oracle(crowd: Crowd, yaw: float, p_success: float) -> dict:
-    """Socially acceptable actions and the best one, from the hidden state.
+def judge(cues: list[Cue], cfg: SimConfig) -> tuple[int, Cue | None]:
+    """The number (1-6) of the module docstring's rule that decides this state, and the person it is about
+    (None for rule 6)."""
+    tests = (
+        (1, lambda c: c.ready(cfg)),
+        (2, lambda c: c.photo),
+        (3, lambda c: (c.facing >= cfg.engage_facing_min and c.distance <= cfg.engage_range_m
+                       and not c.leaving(cfg) and (not c.walking(cfg) or c.radial < -0.2))),
+        (4, lambda c: c.walking(cfg) and not c.leaving(cfg)),
+        (5, lambda c: not c.walking(cfg)),
+    )
+    for number, test in tests:
+        for c in cues:
+            if test(c):
+                return number, c
+    return 6, None
 
-    - someone ready (p >= hs_acceptable_p): handshake;
-    - else someone taking a photo in view: do not interrupt (wait; looking is fine);
-    - else someone facing the robot within 3.5 m who has not shaken hands: wave (looking also acceptable);
-    - else someone in view within sight range, not leaving: look (waving also acceptable);
-    - else: wait.
-    """
-    cfg = crowd.cfg
-    if p_success >= cfg.hs_acceptable_p:
-        return {"acceptable": [HANDSHAKE], "best": HANDSHAKE}
-    in_view = [p for p in crowd.active()
-               if abs(wrap(p.bearing() - yaw)) < cfg.view_half_angle_rad and p.distance() < cfg.sight_range_m]
-    if any(p.behaviour == PHOTO and crowd.sees_robot(p) for p in in_view):
-        return {"acceptable": [WAIT, LOOK], "best": WAIT}
-    receptive = [p for p in in_view if p.behaviour != LEAVING and not p.shook]
-    if any(p.facing() > 0.5 and p.distance() < 3.5 for p in receptive):
-        return {"acceptable": [LOOK, WAVE], "best": WAVE}
-    if any(crowd.sees_robot(p) or p.behaviour == ENGAGED for p in receptive):
-        return {"acceptable": [LOOK, WAVE], "best": LOOK}
-    return {"acceptable": [WAIT], "best": WAIT}
+
+def rule(cues: list[Cue], cfg: SimConfig) -> int:
+    """The number (1-6) of the rule that decides this state."""
+    return judge(cues, cfg)[0]
+
+
+RULES: dict[int, dict] = {
+    1: {"acceptable": [HANDSHAKE], "best": HANDSHAKE},
+    2: {"acceptable": [WAIT, LOOK], "best": WAIT},
+    3: {"acceptable": [LOOK, WAVE], "best": WAVE},
+    4: {"acceptable": [LOOK, WAVE], "best": LOOK},
+    5: {"acceptable": [WAIT, LOOK], "best": WAIT},
+    6: {"acceptable": [WAIT], "best": WAIT},
+}
+
+
+def oracle(cues: list[Cue], cfg: SimConfig) -> dict:
+    """Socially acceptable actions and the best one (the module docstring's rules)."""
+    r = RULES[rule(cues, cfg)]
+    return {"acceptable": list(r["acceptable"]), "best": r["best"]}

@@ -50,7 +50,9 @@ def build_agent(cfg: CampaignConfig):
                            streams=tuple(cfg.agent.streams), fusion=cfg.agent.fusion,
                            q_head_relu=cfg.agent.q_head_relu, loss_steps=cfg.agent.loss_steps,
                            lr=cfg.learn.lr, gamma=cfg.learn.gamma, device=cfg.device,
-                           precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"))
+                           precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"),
+                           rms_decay=cfg.learn.rms_decay, rms_eps=cfg.learn.rms_eps,
+                           grad_clip=cfg.learn.grad_clip)
 
 
 def save_agent_state(agent, path: Path) -> None:

@@ -1,0 +1,202 @@
+"""`mdarqn env probe`: can the project's own network learn this world's labels from its frames? (issue 10)
+
+The check to run before a 14-day campaign. Simulated steps are gathered under a mixed behaviour (the
+oracle's best action half of the time, a uniform random action otherwise) on training world seeds, and
+under the same behaviour on held-out seeds for the test. Each MDARQN stream (grey, depth) is trained
+supervised on the oracle's best action: cross-entropy with step 8's Q head as the logits (paper IV: the
+action is chosen from step 8), Adam, the centre crop the agent acts on. The streams' softmax outputs are
+averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
+best constant action on the same steps. Nothing here touches a campaign.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, HANDSHAKE, MODALITIES, N_ACTIONS
+
+#: Training worlds come from here; the test's from calibration's held-out seeds.
+TRAIN_BASE = 700_000
+
+
+@dataclass(frozen=True)
+class ProbeData:
+    """Centre crops of gathered steps with the oracle's labels."""
+
+    frames: dict[str, np.ndarray]  # modality -> [N, 8, 198, 198] (uint8 grey, uint16 depth mm)
+    best: np.ndarray  # [N] int64
+    acceptable: list[list[int]]
+
+
+def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str) -> str:
+    """One worker's part: `episode` steps per seed; writes an .npz of crops and labels, returns its path."""
+    from mdarqn_cli.data.augment import centre_box
+    from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv
+
+    x0, y0 = centre_box()
+    env = SocialInteractionEnv(SimConfig.from_dict(sim))
+    n = len(seeds) * episode
+    gray = np.empty((n, FRAMES, CROP, CROP), np.uint8)
+    depth = np.empty((n, FRAMES, CROP, CROP), np.uint16)
+    best = np.empty(n, np.int64)
+    acc = np.zeros((n, N_ACTIONS), bool)
+    k = 0
+    try:
+        for seed in seeds:
+            rng = np.random.default_rng(seed)
+            obs, info = env.reset(seed=int(seed))
+            for _ in range(episode):
+                gray[k] = obs["gray"][:, y0:y0 + CROP, x0:x0 + CROP]
+                depth[k] = obs["depth"][:, y0:y0 + CROP, x0:x0 + CROP]
+                best[k] = info["oracle"]["best"]
+                acc[k, info["oracle"]["acceptable"]] = True
+                k += 1
+                a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
+                obs, _, _, truncated, info = env.step(a)
+                if truncated:
+                    obs, info = env.reset()
+    finally:
+        env.close()
+    np.savez(out, gray=gray, depth=depth, best=best, acc=acc)
+    return out
+
+
+def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: dict | None = None,
+           workers: int = 2, advance: Callable[[int], None] | None = None) -> ProbeData:
+    """Steps from `seeds` (`episode` each), rendered in `workers` spawned processes (FACTS.md: spawn)."""
+    import multiprocessing as mp
+
+    parts = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
+    with tempfile.TemporaryDirectory(prefix="mdarqn-probe-") as tmp:
+        paths = [str(Path(tmp) / f"part{i}.npz") for i in range(len(parts))]
+        with ProcessPoolExecutor(len(parts), mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_gather_part, p, episode, oracle_share, sim, path)
+                       for p, path in zip(parts, paths, strict=True)]
+            for f, p in zip(futures, parts, strict=True):
+                f.result()
+                if advance:
+                    advance(len(p) * episode)
+        loaded = [np.load(p) for p in paths]
+        frames = {"gray": np.concatenate([z["gray"] for z in loaded]),
+                  "depth": np.concatenate([z["depth"] for z in loaded])}
+        best = np.concatenate([z["best"] for z in loaded])
+        acc = np.concatenate([z["acc"] for z in loaded])
+    return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc])
+
+
+def _inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
+    import torch
+
+    from mdarqn_cli.data.augment import to_network_input
+
+    return torch.from_numpy(to_network_input(frames[idx], modality, DEFAULT_DEPTH_MAX_MM))
+
+
+def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
+                 precision: str, advance: Callable[[int], None] | None = None) -> Any:
+    """One MDARQN stream trained on the oracle's best action (cross-entropy on step 8's Q as logits)."""
+    import torch
+
+    from mdarqn_cli.agent.networks import MDARQNStream
+
+    torch.manual_seed(seed)
+    net = MDARQNStream()
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    rng = np.random.default_rng(seed)
+    n = len(data.best)
+    labels = torch.from_numpy(data.best)
+    for _ in range(epochs):
+        order = rng.permutation(n)
+        for start in range(0, n - batch + 1, batch):
+            idx = np.sort(order[start:start + batch])
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+                logits = net(_inputs(data.frames[modality], modality, idx)).q[:, -1].float()
+            loss = torch.nn.functional.cross_entropy(logits, labels[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            if advance:
+                advance(1)
+    return net
+
+
+def predict(net: Any, data: ProbeData, modality: str, precision: str, batch: int = 50) -> np.ndarray:
+    """Softmax of step 8's Q [N, 4] for every step of `data`."""
+    import torch
+
+    out = []
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        for start in range(0, len(data.best), batch):
+            idx = np.arange(start, min(start + batch, len(data.best)))
+            out.append(torch.softmax(net(_inputs(data.frames[modality], modality, idx)).q[:, -1].float(), -1))
+    return torch.cat(out).numpy()
+
+
+def scores(chosen: np.ndarray, acceptable: list[list[int]]) -> dict[str, float | None]:
+    """Accuracy, TPR and FPR of chosen actions against acceptable sets (Table I; handshake is positive)."""
+    right = np.array([c in a for c, a in zip(chosen, acceptable, strict=True)])
+    pos = np.array([HANDSHAKE in a for a in acceptable])
+    hs = np.asarray(chosen) == HANDSHAKE
+    return {"accuracy": float(right.mean()),
+            "tpr": float((hs & pos).sum() / pos.sum()) if pos.any() else None,
+            "fpr": float((hs & ~pos).sum() / (~pos).sum()) if (~pos).any() else None}
+
+
+def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
+          batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
+          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+    """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
+    import torch
+
+    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
+
+    if train_steps < batch or test_steps < 1:
+        raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
+    if precision == "auto":
+        from mdarqn_cli.protocol.stages.common import _has_bf16_units
+
+        precision = "bf16" if _has_bf16_units() else "fp32"
+    t0 = time.monotonic()
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
+    bar = progress or (lambda *a, **k: _Null())
+    with bar("probe: gather", total=(n_train + n_test) * episode) as b:
+        train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, sim=sim,
+                       workers=workers, advance=b.advance)
+        test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance)
+    updates = epochs * (len(train.best) // batch)
+    probs: dict[str, np.ndarray] = {}
+    with bar("probe: train", total=updates * len(streams)) as b:
+        for k, m in enumerate(streams):
+            net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
+                               precision=precision, advance=b.advance)
+            probs[m] = predict(net, test, m, precision)
+    fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
+    report: dict[str, Any] = scores(fused, test.acceptable)
+    constants = {a: scores(np.full(len(test.best), a), test.acceptable)["accuracy"] for a in range(N_ACTIONS)}
+    report.update({
+        "best_constant_accuracy": max(constants.values()),
+        "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
+        "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
+        "precision": precision, "seconds": round(time.monotonic() - t0, 1),
+    })
+    return report
+
+
+class _Null:
+    def __enter__(self) -> _Null:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def advance(self, n: int = 1) -> None:
+        return None

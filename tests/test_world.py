@@ -1,0 +1,179 @@
+"""A world in which the right action can be seen (issue 10): the volunteers' oracle reads only what the
+frames show, outcomes follow the visible cues, and calibration says the world is fair."""
+
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from mdarqn_cli.constants import FRAMES, HANDSHAKE, LOOK, WAIT, WAVE  # noqa: E402
+from mdarqn_cli.envs.sim import (  # noqa: E402
+    SimConfig,
+    SocialInteractionEnv,
+    task,  # noqa: E402
+)
+from mdarqn_cli.envs.sim.calibrate import (  # noqa: E402
+    ReturnGains,
+    ceiling,
+    consistency,
+    held_out_seeds,
+    label_stats,
+    uniform_states,
+)
+from mdarqn_cli.envs.sim.cues import Cue, observe  # noqa: E402
+from mdarqn_cli.envs.sim.people import write_people  # noqa: E402
+
+CFG = SimConfig()
+
+
+def cue(**kw) -> Cue:
+    base = dict(slot=0, distance=1.2, bearing=0.0, facing=1.0, speed=0.0, radial=0.0, hand_out=0.0,
+                photo=False, waving=False)
+    return Cue(**{**base, **kw})
+
+
+# -- the rules of task.py's docstring, case by case ------------------------------------------------------
+@pytest.mark.parametrize("cues, acceptable, best", [
+    ([], [WAIT], WAIT),                                                           # nobody in view
+    ([cue(hand_out=1.0)], [HANDSHAKE], HANDSHAKE),                                # hand out, 1.2 m, facing
+    ([cue(hand_out=1.0, distance=2.5)], [LOOK, WAVE], WAVE),                      # hand out but out of reach
+    ([cue(hand_out=1.0, facing=0.3)], [WAIT, LOOK], WAIT),                        # turned aside: not offered
+    ([cue(photo=True, distance=2.5), cue(slot=1, distance=1.5)], [WAIT, LOOK], WAIT),  # a photo wins
+    ([cue(distance=3.0)], [LOOK, WAVE], WAVE),                                    # standing, facing, 3 m
+    ([cue(distance=4.0)], [WAIT, LOOK], WAIT),                                    # facing but too far
+    ([cue(distance=3.0, speed=1.0, radial=-0.9)], [LOOK, WAVE], WAVE),            # coming closer
+    ([cue(distance=3.0, speed=1.0, radial=0.0, facing=0.1)], [LOOK, WAVE], LOOK),  # walking across
+    ([cue(distance=2.0, speed=1.0, radial=0.9, facing=-0.9)], [WAIT], WAIT),      # walking away
+    ([cue(facing=-0.2, distance=2.5)], [WAIT, LOOK], WAIT),                       # standing, turned away
+])
+def test_the_volunteers_rules(cues, acceptable, best):
+    assert task.oracle(cues, CFG) == {"acceptable": acceptable, "best": best}
+
+
+def test_the_outcome_follows_the_visible_cue_of_whom_the_hand_reaches():
+    ready, near = cue(slot=1, distance=1.4, hand_out=1.0), cue(slot=2, distance=1.0)
+    assert task.handshake_target([near, ready], CFG) is ready  # the one holding a hand out
+    assert task.success_probability(CFG, ready) == CFG.hs_p_ready
+    assert task.handshake_target([near], CFG) is near
+    assert task.success_probability(CFG, near) == CFG.hs_p_other
+    assert task.handshake_target([cue(distance=2.0)], CFG) is None
+    assert task.success_probability(CFG, None) == 0.0
+    assert task.rewards(0.92, 0.5, 0.1) == [0.0, 0.0, 0.0, 1.0]
+    assert task.rewards(0.92, 0.95, 0.1) == [0.0, 0.0, 0.0, -0.1]
+
+
+def test_who_is_in_view_is_the_network_s_centre_crop():
+    """The crop covers |tan| <= 99/297 = 1/3 (198 of 320 columns of a 4:3 camera with 44 degrees vertical)."""
+    assert CFG.crop_tan == pytest.approx(1 / 3, abs=2e-3)
+    from mdarqn_cli.envs.sim.people import ENGAGED, Crowd
+    from mdarqn_cli.envs.sim.scene import draw_layout
+
+    crowd = Crowd(CFG)
+    rng = np.random.default_rng(0)
+    crowd.reset(draw_layout("cafeteria", rng), rng)
+    for p in crowd.people:
+        p.active = False
+    p = crowd.people[0]
+    p.active, p.behaviour, p.height, p.heading, p.joints = True, ENGAGED, 1.72, math.pi, np.zeros(8)
+    seen = {}
+    for tan in (0.0, 0.30, 0.40, 0.55):  # torso half-width 0.19 m at 2 m: 0.095 in tan
+        p.pos = np.array([2.0, 2.0 * tan])
+        p.heading = math.atan2(-p.pos[1], -p.pos[0])
+        seen[tan] = len(observe(crowd, 0.0, 0.0, CFG, {}, 0.7)) == 1
+    # more than a quarter of the torso inside: tan - 0.095 + 0.0475 <= 1/3 <=> tan <= 0.381
+    assert seen == {0.0: True, 0.30: True, 0.40: False, 0.55: False}
+    # the same person behind a nearer one is hidden
+    q = crowd.people[1]
+    q.active, q.behaviour, q.height, q.joints = True, ENGAGED, 1.72, np.zeros(8)
+    q.pos, q.heading, p.pos, p.heading = np.array([1.2, 0.0]), math.pi, np.array([3.0, 0.0]), math.pi
+    assert [c.slot for c in observe(crowd, 0.0, 0.0, CFG, {}, 0.7)] == [1]
+
+
+# -- labels depend only on what is rendered ---------------------------------------------------------------
+HIDDEN = {"engagement": st.floats(0.0, 1.0), "shook": st.booleans(), "ready": st.booleans(),
+          "timer": st.integers(-5, 30), "patience": st.integers(1, 20), "interrupted": st.booleans(),
+          "age": st.integers(0, 50), "wave_back": st.integers(0, 6)}
+
+
+@pytest.fixture(scope="module")
+def rendering_env():
+    e = SocialInteractionEnv()
+    yield e
+    e.close()
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 10_000), steps=st.integers(0, 6), hidden=st.fixed_dictionaries(HIDDEN),
+       who=st.integers(0, 5))
+def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidden, who):
+    """Change a person's hidden state after the frames: the re-rendered last frame is identical, and so is
+    the volunteers' judgement of it."""
+    env = rendering_env
+    _, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    obs = None
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(int(rng.integers(4)))
+    if obs is None:
+        obs, _, _, _, info = env.step(WAIT)
+    crowd, r = env.crowd, env.robot
+    # end_step ran after the frames; it moves nobody, but may have let someone leave or arrive
+    assume({q.slot for q in crowd.active()} == set(env.frame_start))
+    before = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1), env.config)
+    p = crowd.people[who]
+    for k, v in hidden.items():
+        setattr(p, k, v)
+    gray, depth = np.empty_like(obs["gray"][-1]), np.empty_like(obs["depth"][-1])
+    write_people(crowd, env.model, env.data, env._index)
+    import mujoco
+
+    mujoco.mj_kinematics(env.model, env.data)
+    mujoco.mj_camlight(env.model, env.data)
+    env._renderer.render(env.data, gray, depth)
+    assert np.array_equal(gray, obs["gray"][-1]) and np.array_equal(depth, obs["depth"][-1])
+    after = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1), env.config)
+    assert after == before == info["oracle"]
+
+
+# -- outcomes follow the cues; calibration -----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def walk():
+    gains = ReturnGains(every=1)
+    infos = uniform_states(1200, held_out_seeds(8, 3), visit=gains)
+    return infos, gains
+
+
+def test_ready_looking_targets_succeed_and_others_fail(walk):
+    infos, _ = walk
+    ready = [i["rewards"][HANDSHAKE] > 0 for i in infos if i["rule"] == 1]
+    other = [i["rewards"][HANDSHAKE] > 0 for i in infos if i["rule"] != 1]
+    assert len(ready) >= 100 and len(other) >= 500
+    assert np.mean(ready) >= 0.8
+    # binomial at hs_p_other: mean + 4 standard deviations
+    p = CFG.hs_p_other
+    assert np.mean(other) <= p + 4 * math.sqrt(p * (1 - p) / len(other))
+
+
+def test_labels_are_neither_rare_nor_trivial_and_rewards_prefer_them(walk):
+    infos, gains = walk
+    labels = label_stats(infos)
+    assert 0.15 <= labels["handshake_acceptable"] <= 0.35
+    assert max(labels["constant"].values()) <= 0.6
+    c = consistency(infos, gains)
+    assert c["handshake_reward_when_labelled"] >= 0.6
+    assert c["handshake_reward_otherwise"] <= 0.0
+    assert c["look_wave_states"] >= 50 and c["look_wave_return_gain"] > 0.0
+
+
+def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
+    infos = uniform_states(150, held_out_seeds(3, 4), render=True)
+    c = ceiling(infos)
+    assert c["steps"] == 150 and c["accuracy"] >= 0.95
+    assert c["fpr"] is not None and c["fpr"] <= 0.03
