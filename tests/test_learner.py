@@ -257,3 +257,49 @@ def test_agent_bf16_runs_with_fp32_master_weights():
     assert all(p.dtype == torch.float32 for p in agent.learners["depth"].online.parameters())
     d = agent.act(observation(np.random.default_rng(0)), 0.0, np.random.default_rng(0))
     assert d.q_fused.dtype == np.float32 and np.isfinite(d.q_fused).all()
+
+
+def test_campaign_config_reaches_the_optimizer_and_the_clamp():
+    """learn.rms_decay, learn.rms_eps and learn.grad_clip each change the update they name (hand values on
+    the BiasQ network: gamma 0, one sample of action 0 with Q = 3 and r = 0, so dw = 1 per time step)."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.stages.common import build_agent
+
+    cfg = resolve(None, overrides=["learn.rms_decay=0.9", "learn.rms_eps=0.0001", "learn.grad_clip=0.5",
+                                   "precision=fp32"])
+    agent = build_agent(cfg)
+    for learner in agent.learners.values():
+        group = learner.optimizer.param_groups[0]
+        assert (group["decay"], group["eps"], learner.grad_clip) == (0.9, 0.0001, 0.5)
+
+    def first_step(decay: float, eps: float, clip: float) -> float:
+        learner = StreamLearner(BiasQ([[3.0, 0, 0, 0]]), lr=LR, gamma=0.0, rms_decay=decay, rms_eps=eps,
+                                grad_clip=clip)
+        learner.update(batch([0], [0.0]))  # delta 3 clipped: dw = 1
+        return float(learner.online.b.detach()[0, 0])
+
+    def by_hand(decay: float, eps: float, dw: float) -> float:
+        g, g2 = (1 - decay) * dw, (1 - decay) * dw * dw
+        return 3.0 - LR * dw / math.sqrt(g2 - g * g + eps)
+
+    assert first_step(0.95, 0.01, 5.0) == pytest.approx(by_hand(0.95, 0.01, 1.0), abs=1e-7)
+    assert first_step(0.9, 0.01, 5.0) == pytest.approx(by_hand(0.9, 0.01, 1.0), abs=1e-7)
+    assert first_step(0.95, 1e-4, 5.0) == pytest.approx(by_hand(0.95, 1e-4, 1.0), abs=1e-7)
+    assert first_step(0.95, 0.01, 0.5) == pytest.approx(by_hand(0.95, 0.01, 0.5), abs=1e-7)
+    assert len({first_step(0.95, 0.01, 5.0), first_step(0.9, 0.01, 5.0), first_step(0.95, 1e-4, 5.0),
+                first_step(0.95, 0.01, 0.5)}) == 4
+
+
+def test_learning_signs_by_hand():
+    from mdarqn_cli.agent.learner import learning_signs, update_ratios
+
+    q = torch.tensor([[1.0, 2.0, 3.0, 4.0], [3.0, 2.0, 1.0, 0.0]])
+    s = learning_signs(q, torch.full((2, 8, 7, 7), 1 / 49))
+    # across states: per action std of (1, 3), (2, 2), (3, 1), (4, 0) = 1, 0, 1, 2 -> mean 1.0
+    assert s["q_state_spread"] == pytest.approx(1.0)
+    # across actions: std of 1..4 = sqrt(1.25) in both rows
+    assert s["q_action_spread"] == pytest.approx(math.sqrt(1.25))
+    assert s["attention_entropy"] == pytest.approx(math.log(49), abs=1e-5)
+    r = update_ratios({"trunk.0.weight": torch.tensor([3.0, 4.0]), "trunk.0.bias": torch.tensor([0.0])},
+                      {"trunk.0.weight": torch.tensor([3.0, 4.5]), "trunk.0.bias": torch.tensor([0.0])})
+    assert r == {"trunk.0": pytest.approx(0.5 / 5.0)}

@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from mdarqn_cli.agent.agent import DualStreamAgent
+from mdarqn_cli.agent.day import LearningDay, TargetCache, minibatch
 from mdarqn_cli.data.augment import make_plan, scale_into, to_network_input
 from mdarqn_cli.data.replay import ReplayMemory
-from mdarqn_cli.protocol.stages.learn import TargetCache, minibatch
 from tests.test_replay import write_log
 
 
@@ -111,16 +111,11 @@ def test_gamma_zero_needs_no_successor(memory: ReplayMemory) -> None:
 
 
 def _day(memory: ReplayMemory, prefetch: bool) -> tuple[list[float], dict[str, torch.Tensor], int]:
-    from mdarqn_cli.config import LearnConfig
-    from mdarqn_cli.protocol.stages.learn import updates_of_the_day
-
     agent = DualStreamAgent(model="mdqn", seed=9, precision="fp32")
-    cache = TargetCache(len(memory), ["gray", "depth"])
-    lc = LearnConfig(mini_buffer=10, minibatch=5, passes=3)
-    losses = [out["gray"]["td_loss"] for _, out, _ in updates_of_the_day(
-        agent, memory, cache, np.random.default_rng(11), np.zeros(0, np.int64), 0, lc, ["gray", "depth"], 4000,
-        prefetch=prefetch)]
-    return losses, agent.full_state(), int(cache.known.sum())
+    day = LearningDay(agent, memory, passes=3, mini_buffer=10, minibatch=5, rng=np.random.default_rng(11),
+                      depth_max_mm=4000, prefetch=prefetch)
+    losses = [out["gray"]["td_loss"] for out in day.run()]
+    return losses, agent.full_state(), int(day.cache.known.sum())
 
 
 def test_prefetch_changes_nothing(memory: ReplayMemory) -> None:
@@ -134,14 +129,20 @@ def test_a_checkpoint_of_another_memory_is_refused_in_one_line(memory: ReplayMem
     from mdarqn_cli.errors import DataError
     from mdarqn_cli.protocol.stages.learn import _checkpoint, _restore
 
-    agent = DualStreamAgent(model="mdqn", seed=2)
-    cache = TargetCache(len(memory), ["gray", "depth"])
-    minibatch(memory, agent, cache, np.array([0, 3]), ["gray", "depth"], 4000)
+    day = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
+                      rng=np.random.default_rng(1), depth_max_mm=4000)
+    minibatch(memory, day.agent, day.cache, np.array([0, 3]), ["gray", "depth"], 4000)
+    day.updates, day.rows = 3, np.array([0, 3])
     path = tmp_path / "work" / "checkpoint.safetensors"
     path.parent.mkdir()
-    _checkpoint(path, agent, 7, np.array([0, 3]), np.random.default_rng(1), 0, cache)
-    back = TargetCache(len(memory), ["gray", "depth"])
-    updates, rows, _, _ = _restore(path, DualStreamAgent(model="mdqn", seed=2), back)
-    assert updates == 7 and rows.tolist() == [0, 3] and back.known.tolist() == cache.known.tolist()
+    _checkpoint(path, day, 17)
+    back = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
+                       rng=np.random.default_rng(5), depth_max_mm=4000)
+    assert _restore(path, back) == 17
+    assert back.updates == 3 and back.rows.tolist() == [0, 3] and back.cache.known.tolist() == day.cache.known.tolist()
+    assert back.rng.bit_generator.state == day.rng.bit_generator.state
+    smaller = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
+                          rng=np.random.default_rng(5), depth_max_mm=4000)
+    smaller.cache = TargetCache(len(memory) - 1, ["gray", "depth"])
     with pytest.raises(DataError, match="not this day's"):
-        _restore(path, DualStreamAgent(model="mdqn", seed=2), TargetCache(len(memory) - 1, ["gray", "depth"]))
+        _restore(path, smaller)

@@ -66,6 +66,39 @@ class DQNRMSprop(torch.optim.Optimizer):
         return loss
 
 
+def learning_signs(q: torch.Tensor, attention: torch.Tensor | None) -> dict[str, float]:
+    """Is the network looking at its input yet? (issue 11) For step-8 Q [B, 4] of a minibatch:
+
+    - q_state_spread: the standard deviation of Q across the batch's states, averaged over actions;
+    - q_action_spread: the standard deviation across the 4 actions, averaged over states.
+
+    An input-blind network has state spread ~ 0 while its action spread comes from the head's biases.
+    attention_entropy: the mean entropy of beta (nats) over states and time steps, against ln 49 = 3.89
+    for uniform attention (None without attention).
+    """
+    out = {"q_state_spread": float(q.std(dim=0, unbiased=False).mean()) if q.shape[0] > 1 else 0.0,
+           "q_action_spread": float(q.std(dim=1, unbiased=False).mean())}
+    if attention is not None:
+        beta = attention.float().flatten(2).clamp_min(1e-12)
+        out["attention_entropy"] = float(-(beta * beta.log()).sum(-1).mean())
+    return out
+
+
+def update_ratios(before: dict[str, torch.Tensor], after: dict[str, torch.Tensor]) -> dict[str, float]:
+    """||w_after - w_before|| / ||w_before|| per layer (parameters grouped by module: trunk.0, attention,
+    lstm, q_head, ...): how far one update moves each layer (about 1e-3 is healthy; 1e-7 is a layer that
+    does not learn)."""
+    groups: dict[str, list[float]] = {}
+    for name, w0 in before.items():
+        layer = name.rsplit(".", 1)[0]
+        if layer.startswith("attention."):
+            layer = "attention"
+        g = groups.setdefault(layer, [0.0, 0.0])
+        g[0] += float((after[name].detach() - w0).pow(2).sum())
+        g[1] += float(w0.pow(2).sum())
+    return {k: (d / w) ** 0.5 if w > 0 else 0.0 for k, (d, w) in groups.items()}
+
+
 class StreamLearner:
     """The online and target networks of one stream, their loss and optimizer (paper V-D).
 
@@ -138,7 +171,8 @@ class StreamLearner:
         r = batch["r"].to(self.device, torch.float32)
         self.online.train()
         with self.autocast():
-            q = self.online(s).q.float()  # [B, T, 4]
+            out = self.online(s)
+        q = out.q.float()  # [B, T, 4]
         q_sa = q.gather(-1, a.view(-1, 1, 1).expand(-1, q.shape[1], 1)).squeeze(-1)  # [B, T]
         # With gamma = 0 the target network's term vanishes: skip its forward pass.
         if self.gamma > 0:
@@ -155,7 +189,9 @@ class StreamLearner:
                 "mean_abs_td": float(delta.abs().mean()),
                 "clipped_fraction": float((delta.abs() > 1).float().mean()),
                 "mean_max_q": float(q[:, -1].max(dim=-1).values.mean()),
+                **learning_signs(q[:, -1], out.attention),
             }
+            before = {name: p.detach().clone() for name, p in self.online.named_parameters()}
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         n_grad, n_clamped = 0, 0
@@ -167,6 +203,7 @@ class StreamLearner:
         self.optimizer.step()
         self.updates += 1
         metrics["grad_clamped_fraction"] = n_clamped / max(n_grad, 1)
+        metrics["update_ratio"] = update_ratios(before, dict(self.online.named_parameters()))
         return metrics
 
     def state_dict(self) -> dict:

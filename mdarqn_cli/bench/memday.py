@@ -2,7 +2,7 @@
 
 `python -m mdarqn_cli.bench.memday LOG UPDATES MINIBATCH [THREADS [PREFETCH]]` builds the paper config's two-stream
 agent and a replay memory over LOG (capped at the paper's 3,750 experiences, both augmentation variants),
-then runs UPDATES updates of both streams with the learn stage's own loop (`updates_of_the_day`): a mini buffer of
+then runs UPDATES updates of both streams with the learn stage's own loop (`agent.day.LearningDay`): a mini buffer of
 `learn.mini_buffer` rows drawn per pass, walked in minibatches, s decoded for every row, max_a' Q_target(s')
 computed once per row (`TargetCache`), the next minibatch decoded in a thread unless PREFETCH is 0.
 Prints {"peak_rss_mb", "seconds", "updates", ...} as JSON.
@@ -13,7 +13,6 @@ the default bench runs a shortened one for its memory figure.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import resource
 import sys
@@ -24,13 +23,13 @@ def main(argv: list[str]) -> None:
     import numpy as np
     import torch
 
+    from mdarqn_cli.agent.day import LearningDay
     from mdarqn_cli.allocator import tune_allocator
     from mdarqn_cli.config import resolve
     from mdarqn_cli.data.augment import make_plan
     from mdarqn_cli.data.logs import InteractionLogReader
     from mdarqn_cli.data.replay import ReplayMemory, experience_steps
     from mdarqn_cli.protocol.stages.common import build_agent, resolved_precision
-    from mdarqn_cli.protocol.stages.learn import TargetCache, updates_of_the_day
 
     log, updates, mb = argv[0], int(argv[1]), int(argv[2])
     torch.set_num_threads(int(argv[3]) if len(argv) > 3 else torch.get_num_threads())
@@ -44,13 +43,14 @@ def main(argv: list[str]) -> None:
     memory = ReplayMemory(capacity=cfg.learn.replay_capacity)
     memory.add_day(log, make_plan(steps, True, rng))
     streams = list(cfg.agent.streams)
-    cache = TargetCache(len(memory), streams)
     per_pass = max(1, cfg.learn.mini_buffer // mb)
-    lc = dataclasses.replace(cfg.learn, minibatch=mb, passes=-(-updates // per_pass))
+    day = LearningDay(agent, memory, passes=-(-updates // per_pass), mini_buffer=cfg.learn.mini_buffer,
+                      minibatch=mb, rng=rng, depth_max_mm=cfg.depth_max_mm, prefetch=prefetch)
+    cache = day.cache
     t0 = time.perf_counter()
     done = 0
-    for done, _, _ in updates_of_the_day(agent, memory, cache, rng, np.zeros(0, np.int64), 0, lc, streams,
-                                         cfg.depth_max_mm, prefetch=prefetch):
+    for out in day.run():
+        done = out["update"]
         if done == updates:
             break
     sec = time.perf_counter() - t0

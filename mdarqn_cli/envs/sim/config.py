@@ -77,6 +77,8 @@ class SimConfig:
     #: then wait with it out before giving up.
     hs_e_ready: float = 0.5
     ready_patience_steps: tuple[int, int] = (4, 10)
+    #: Where a person who decided to shake hands stands to offer theirs (metres from the robot).
+    offer_distance_m: float = 0.95
     #: A photographer who was not interrupted turns to the robot afterwards with this probability.
     photo_then_engage: float = 0.6
     #: Engagement lost by everyone who sees the robot wave when nobody it faces can answer.

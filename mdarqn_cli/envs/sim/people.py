@@ -309,7 +309,12 @@ class Crowd:
                     self._leave(p, rng)
                 elif (not p.ready and p.engagement >= cfg.hs_e_ready
                       and p.distance() <= cfg.stand_distance_m[1] + 0.3):
-                    p.ready, p.timer = True, int(rng.integers(*cfg.ready_patience_steps))
+                    # Ready: they step up to arm's length and, once there, hold a hand out.
+                    p.ready = True
+                    p.patience = p.timer = int(rng.integers(*cfg.ready_patience_steps))
+                    if p.distance() > cfg.offer_distance_m + 0.1:
+                        p.behaviour, p.age = APPROACHING, 0
+                        p.goal = p.pos / p.distance() * cfg.offer_distance_m
             elif b == PHOTO and p.timer <= 0:
                 if not p.interrupted and rng.random() < cfg.photo_then_engage:
                     p.engagement = max(p.engagement, float(rng.uniform(0.45, 0.6)))
