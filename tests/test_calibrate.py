@@ -35,12 +35,18 @@ def test_held_out_seeds_are_distinct_per_run_and_unknown_policies_are_refused():
 def test_calibrate_command_prints_json_for_the_three_policies():
     from mdarqn_cli.cli.env import app
 
-    result = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--json", "--seed", "2"])
+    result = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--json", "--seed", "2", "--ceiling-steps", "0"])
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
-    assert set(data) == set(POLICIES)
-    for row in data.values():
+    assert set(data) == set(POLICIES) | {"labels", "ceiling", "consistency", "seconds"}
+    assert data["ceiling"] is None  # not measured: said so, not a number
+    for p in POLICIES:
+        row = data[p]
         assert row["steps"] == 40
         assert row["ratio"] == (row["successes"] / row["attempts"] if row["attempts"] else 0.0)
-    # 40 decisions over the 8 held-out worlds: 5 each, the cycle restarting in each, one handshake each.
-    assert data["cyclic"]["attempts"] == 8 and data["always_handshake"]["attempts"] == 40
+    # 40 decisions over the 16 held-out worlds: 2 or 3 each, the cycle restarting in each, one handshake each
+    # world with 3 or more steps... none with 2: 8 worlds get 3 steps (40 = 16 x 2 + 8), cyclic never reaches
+    # its 4th action, so it never offers a hand.
+    assert data["cyclic"]["attempts"] == 0 and data["always_handshake"]["attempts"] == 40
+    assert data["labels"]["steps"] == 40
+    assert all(0.0 <= v <= 1.0 for v in data["labels"]["constant"].values())

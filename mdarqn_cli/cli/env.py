@@ -78,7 +78,8 @@ def calibration_table(r: dict) -> str:
     lines += [f"consistency ({con['horizon']}-step returns, {con['look_wave_states']} look/wave states)",
               f"  handshake reward where labelled  {_v(con['handshake_reward_when_labelled'])}   [>= 0.6]",
               f"  handshake reward otherwise       {_v(con['handshake_reward_otherwise'])}   [<= 0]",
-              f"  look/wave return gain over wait  {_v(con['look_wave_return_gain'])}   [>= 0.05]",
+              f"  look/wave return gain over wait  {_v(con['look_wave_return_gain'])} "
+              f"+- {_v(con.get('look_wave_return_gain_se'))}   [>= 0.05]",
               f"{r.get('seconds', 0):.0f} s"]
     return "\n".join(lines)
 

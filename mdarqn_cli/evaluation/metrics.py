@@ -6,12 +6,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mdarqn_cli.constants import HANDSHAKE
+from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS
 
 
 def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -> dict[str, float | int | None]:
     """Accuracy = share of steps whose chosen action is acceptable; TPR = handshake chosen / steps where
-    handshake is acceptable; FPR = handshake chosen / steps where it is not (None when undefined)."""
+    handshake is acceptable; FPR = handshake chosen / steps where it is not (None when undefined); actions:
+    how often each action (wait, look, wave, handshake) was chosen."""
     chosen = np.asarray(chosen, dtype=np.int64)
     if chosen.shape[0] != len(acceptable):
         raise ValueError("chosen and acceptable differ in length")
@@ -26,6 +27,7 @@ def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -
         "fpr": float((hs & ~hs_ok).sum() / neg) if neg else None,
         "positives": pos,
         "negatives": neg,
+        "actions": np.bincount(chosen, minlength=N_ACTIONS)[:N_ACTIONS].tolist() if chosen.size else [0] * N_ACTIONS,
     }
 
 

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, HANDSHAKE, MODALITIES, N_ACTIONS
+from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, MODALITIES, N_ACTIONS
+from mdarqn_cli.evaluation.metrics import table1_metrics
 
 #: Training worlds come from here; the test's from calibration's held-out seeds.
 TRAIN_BASE = 700_000
@@ -142,12 +143,8 @@ def predict(net: Any, data: ProbeData, modality: str, precision: str, batch: int
 
 def scores(chosen: np.ndarray, acceptable: list[list[int]]) -> dict[str, float | None]:
     """Accuracy, TPR and FPR of chosen actions against acceptable sets (Table I; handshake is positive)."""
-    right = np.array([c in a for c, a in zip(chosen, acceptable, strict=True)])
-    pos = np.array([HANDSHAKE in a for a in acceptable])
-    hs = np.asarray(chosen) == HANDSHAKE
-    return {"accuracy": float(right.mean()),
-            "tpr": float((hs & pos).sum() / pos.sum()) if pos.any() else None,
-            "fpr": float((hs & ~pos).sum() / (~pos).sum()) if (~pos).any() else None}
+    m = table1_metrics(chosen, acceptable)
+    return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"]}
 
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,

@@ -142,14 +142,10 @@ def label_stats(infos: Sequence[dict]) -> dict:
 
 def ceiling(infos: Sequence[dict]) -> dict:
     """Table I metrics of the ceiling observer's best action against the oracle's acceptable sets."""
-    chosen = np.array([int(i["ceiling"]["best"]) for i in infos])
-    acc = [set(i["oracle"]["acceptable"]) for i in infos]
-    right = np.array([c in a for c, a in zip(chosen, acc, strict=True)], dtype=bool)
-    pos = np.array([HANDSHAKE in a for a in acc], dtype=bool)
-    hs = chosen == HANDSHAKE
-    rate = lambda num, den: float(num.sum() / den.sum()) if den.sum() else None  # noqa: E731
-    return {"accuracy": float(right.mean()) if len(right) else None, "tpr": rate(hs & pos, pos),
-            "fpr": rate(hs & ~pos, ~pos), "steps": len(chosen)}
+    from mdarqn_cli.evaluation.metrics import table1_metrics
+
+    m = table1_metrics([int(i["ceiling"]["best"]) for i in infos], [list(i["oracle"]["acceptable"]) for i in infos])
+    return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"], "steps": m["steps"]}
 
 
 def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (SocialInteractionEnv)
@@ -195,7 +191,9 @@ def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
     other = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE not in i["oracle"]["acceptable"]]
     mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
     return {"handshake_reward_when_labelled": mean(hs), "handshake_reward_otherwise": mean(other),
-            "look_wave_return_gain": mean(gains.gains), "look_wave_states": len(gains.gains),
+            "look_wave_return_gain": mean(gains.gains),
+            "look_wave_return_gain_se": float(np.std(gains.gains) / np.sqrt(len(gains.gains))) if gains.gains else None,
+            "look_wave_states": len(gains.gains),
             "horizon": gains.horizon}
 
 
@@ -209,7 +207,7 @@ def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: Si
         tick(p)
         report[p] = handshake_ratio(p, steps, seeds, config, failure_penalty).to_dict()
     tick("labels and consistency")
-    gains = ReturnGains()
+    gains = ReturnGains(every=1)
     infos = uniform_states(steps, seeds, config, failure_penalty=failure_penalty, visit=gains)
     report["labels"] = label_stats(infos)
     report["consistency"] = consistency(infos, gains)

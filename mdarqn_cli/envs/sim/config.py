@@ -71,12 +71,14 @@ class SimConfig:
     failure_annoyance: float = 0.25
     photo_annoyance: float = 1.0
     #: Decisions a person stands engaged before they may leave on their own.
-    patience_steps: tuple[int, int] = (4, 12)
+    patience_steps: tuple[int, int] = (2, 7)
 
     #: Engagement at which an engaged person standing within reach holds a hand out, and the decisions they
     #: then wait with it out before giving up.
-    hs_e_ready: float = 0.5
-    ready_patience_steps: tuple[int, int] = (4, 10)
+    hs_e_ready: float = 0.45
+    ready_patience_steps: tuple[int, int] = (1, 4)
+    #: Engagement lost by someone whose offered hand was left hanging (they lower it and may try again later).
+    ignored_annoyance: float = 0.2
     #: Where a person who decided to shake hands stands to offer theirs (metres from the robot).
     offer_distance_m: float = 0.95
     #: A photographer who was not interrupted turns to the robot afterwards with this probability.

@@ -74,6 +74,7 @@ class SocialInteractionEnv(gym.Env):
         self.crowd = Crowd(self.config)
         self._renderer: GreyDepthRenderer | None = None
         self._rng: np.random.Generator | None = None
+        self._scene_key = 0
         self._episode = -1
         self._steps = 0
         self._layout = ""
@@ -101,10 +102,18 @@ class SocialInteractionEnv(gym.Env):
         self._pool.apply(layout, rng)
         self.robot.reset()
         self.crowd.reset(layout, rng)
+        self._scene_key = int(rng.integers(2**62))
         self._steps = 0
         obs = self._play(WAIT)
-        self.crowd.end_step(rng)
+        self.crowd.end_step(self._step_rng(0))
         return obs, self._next_decision(obs)
+
+    def _step_rng(self, part: int) -> np.random.Generator:
+        """The random stream of the current decision (`part` 0: the world moving on after the frames and the
+        next outcome; 1: people's reactions to the action): fixed by the scene and the step index alone, so
+        two continuations of one state meet the same arrivals and the same luck at the same step whatever
+        the robot did (common random numbers for calibration's return gains)."""
+        return np.random.Generator(np.random.PCG64([self._scene_key, self._steps, part]))
 
     def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
         """Play `action` over 8 frames; the frames are the next state (see the module docstring)."""
@@ -117,10 +126,10 @@ class SocialInteractionEnv(gym.Env):
         reward = d["rewards"][action]
         success = action == HANDSHAKE and reward > 0
         self.robot.apply_steering()
-        self.crowd.react(action, d["yaw"], d["target"], success, self._rng)
+        self.crowd.react(action, d["yaw"], d["target"], success, self._step_rng(1))
         obs = self._play(action)
-        self.crowd.end_step(self._rng)
         self._steps += 1
+        self.crowd.end_step(self._step_rng(0))
         info = self._next_decision(obs)
         shake = None if action != HANDSHAKE else ("success" if success else "failure")
         info["outcome"] = {"action": action, "handshake": shake}
@@ -151,6 +160,7 @@ class SocialInteractionEnv(gym.Env):
         state = {"crowd": self.crowd, "decision": self._decision, "cues": self._cues}
         snap = copy.deepcopy(state)
         snap.update(rng=copy.deepcopy(self._rng.bit_generator.state), steps=self._steps, episode=self._episode,
+                    scene_key=self._scene_key,
                     layout=self._layout, robot=(self.robot.yaw, self.robot.pitch, self.robot._pending))
         return snap
 
@@ -162,6 +172,7 @@ class SocialInteractionEnv(gym.Env):
         self.crowd, self._decision, self._cues = state["crowd"], state["decision"], state["cues"]
         self._rng.bit_generator.state = copy.deepcopy(snap["rng"])
         self._steps, self._episode, self._layout = snap["steps"], snap["episode"], snap["layout"]
+        self._scene_key = snap["scene_key"]
         self.robot.yaw, self.robot.pitch, self.robot._pending = snap["robot"]
 
     def close(self) -> None:
@@ -205,7 +216,7 @@ class SocialInteractionEnv(gym.Env):
         cfg = self.config
         target_cue = task.handshake_target(self._cues, cfg)
         p = task.success_probability(cfg, target_cue)
-        u = float(self._rng.random())
+        u = float(self._step_rng(2).random())
         rewards = task.rewards(p, u, self.failure_penalty)
         target = None if target_cue is None else self.crowd.people[target_cue.slot]
         self._decision = {"yaw": self.robot.yaw, "target": target, "rewards": rewards}

@@ -303,8 +303,12 @@ class Crowd:
                 p.engagement = max(p.engagement, float(rng.uniform(0.4, 0.6)))
                 self._approach(p, rng)
             elif b == ENGAGED:
-                if p.shook or (p.ready and p.timer <= 0):  # shook hands, or gave up holding a hand out
+                if p.shook:
                     self._leave(p, rng)
+                elif p.ready and p.timer <= 0:  # an offered hand left hanging: lowered, and they are put off
+                    p.ready = False
+                    p.engagement = max(0.0, p.engagement - cfg.ignored_annoyance)
+                    p.timer = int(rng.integers(*cfg.patience_steps))
                 elif not p.ready and (p.engagement < cfg.leave_threshold or (p.timer <= 0 and rng.random() < 0.4)):
                     self._leave(p, rng)
                 elif (not p.ready and p.engagement >= cfg.hs_e_ready

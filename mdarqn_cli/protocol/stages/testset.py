@@ -2,7 +2,10 @@
 
 Scenes come from seeds of their own stream (stage `testset`), so none is seen while collecting. The
 behaviour policy is uniform over the four actions, so the scenes' people are met in every state of
-engagement; each step stores the observation and the oracle's acceptable set and best action.
+engagement; each step stores the observation and the oracle's acceptable set and best action. The stage's
+metrics carry the baselines every accuracy is shown beside: each constant action's accuracy (always-wait
+among them) and the world's visible-state ceiling on these very steps (calibration's ceiling observer, who
+reads who is in the crop off a segmentation pass of the same frames; issue 10).
 """
 
 from __future__ import annotations
@@ -11,11 +14,12 @@ from dataclasses import asdict
 from typing import Any
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.constants import ACTIONS, HANDSHAKE, N_ACTIONS
 from mdarqn_cli.protocol.stages.common import make_sim
 from mdarqn_cli.seeding import int_seed_for, rng_for
 
 NAME = "testset"
-FORMAT = 1
+FORMAT = 2
 LOG = "testset.mcap"
 
 
@@ -34,7 +38,9 @@ def run(ctx) -> dict[str, Any]:
     cfg = ctx.cfg
     n, e = cfg.evaluate.test_steps, cfg.collect.episode_steps
     env = make_sim(cfg)
-    acceptable_hs = 0
+    env.ceiling_observer = True
+    acceptable: list[list[int]] = []
+    ceiling_best: list[int] = []
     try:
         with InteractionLogWriter(ctx.work / LOG, {"campaign": ctx.run.root.name, "stage": NAME}) as w, \
                 ctx.progress("test set", total=n) as bar:
@@ -44,7 +50,8 @@ def run(ctx) -> dict[str, Any]:
                 for t in range(start, min(start + e, n)):
                     action = int(rng.integers(0, 4))
                     nxt, reward, _, _, nxt_info = env.step(action)
-                    acceptable_hs += 3 in info["oracle"]["acceptable"]
+                    acceptable.append(list(info["oracle"]["acceptable"]))
+                    ceiling_best.append(int(info["ceiling"]["best"]))
                     w.write_step({"day": 0, "step": t, "episode": ep, "action": action, "greedy": False,
                                   "reward": float(reward), "epsilon": 1.0, "q_fused": None, "q": None,
                                   "attention_mark": None, "robot_pose": info.get("robot_pose"),
@@ -55,4 +62,15 @@ def run(ctx) -> dict[str, Any]:
                     obs, info = nxt, nxt_info
     finally:
         env.close()
-    return {"steps": n, "handshake_acceptable": acceptable_hs}
+    return {"steps": n, "handshake_acceptable": sum(HANDSHAKE in a for a in acceptable),
+            **baselines(acceptable, ceiling_best)}
+
+
+def baselines(acceptable: list[list[int]], ceiling_best: list[int]) -> dict[str, Any]:
+    """Accuracy of each constant action and of the ceiling observer on the test steps (Table I's metrics)."""
+    from mdarqn_cli.evaluation.metrics import table1_metrics
+
+    constant = {ACTIONS[a]: sum(a in acc for acc in acceptable) / max(len(acceptable), 1) for a in range(N_ACTIONS)}
+    c = table1_metrics(ceiling_best, acceptable)
+    return {"constant": constant, "best_constant": max(constant.values()),
+            "ceiling": {"accuracy": c["accuracy"], "tpr": c["tpr"], "fpr": c["fpr"]}}
