@@ -35,6 +35,8 @@ def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
         why = f"{s['lost_chunks']} damaged chunk(s)" if s["lost_chunks"] else "cut short, no footer"
         state = f"incomplete ({why}; `mdarqn dataset recover` writes an indexed copy)"
     typer.echo(f"{log}: {s['steps']} steps over {len(s['days'])} day(s) {s['days']}, {state}")
+    for line in _extent_lines(s):
+        typer.echo(line)
     typer.echo("actions: " + ", ".join(f"{n} {a}" for a, n in zip(ACTIONS, s["actions"], strict=True)))
     typer.echo(f"handshakes: {s['handshake_successes']} successful, {s['handshake_failures']} failed; "
                f"reward {s['reward']:.3f}; duration {s['duration_s']:.1f} s"
@@ -48,12 +50,23 @@ def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
 def recover(log: Path = typer.Argument(..., help="A log cut short by a crash."),
             out: Path = typer.Argument(..., help="Where to write the complete, indexed copy.")) -> None:
     """Rewrite every complete step of LOG into a complete, indexed OUT."""
-    from mdarqn_cli.data.logs import recover as recover_log
+    from mdarqn_cli.data.logs import InteractionLogReader, extent, write_recovered
 
     if out.exists():
         raise UserError(f"{out}: exists; choose a new output path")
-    n = recover_log(_existing(log), out)
+    with InteractionLogReader(_existing(log), verify=True) as reader:
+        for line in _extent_lines(extent(reader)):
+            typer.echo(f"{log}: {line}")
+        n = write_recovered(reader, out)
     typer.echo(f"{out}: {n} steps recovered")
+
+
+def _extent_lines(s: dict) -> list[str]:
+    """Where an incomplete log's readable part ends, and each damaged chunk (from `extent`)."""
+    lines = [f"damaged at byte {off}: {why}" for off, why in s["damaged"]]
+    if s["stopped_at"] is not None:
+        lines.append(f"readable up to byte {s['stopped_at']}: {s['stop_reason']}")
+    return lines
 
 
 @app.command("import-deephri")
