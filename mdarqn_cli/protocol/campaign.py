@@ -22,7 +22,7 @@ from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
 from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state
-from mdarqn_cli.protocol.events import append_event, read_events
+from mdarqn_cli.protocol.events import append_event
 from mdarqn_cli.protocol.fingerprint import code_fingerprint, describe_difference
 from mdarqn_cli.protocol.lock import CampaignLock
 from mdarqn_cli.protocol.rundir import STAGES, RunDir
@@ -239,25 +239,16 @@ class Campaign:
 
     def status(self) -> list[dict[str, Any]]:
         """Rows of days x stages: state (done / partial / failed / pending), seconds, key metrics."""
-        failed: dict[tuple[int, str], str] = {}
-        seconds: dict[tuple[int, str], float] = {}
-        for ev in read_events(self.run.root):
-            key = (ev.get("day"), ev.get("stage"))
-            if ev["event"] in ("stage_failed", "stage_interrupted"):
-                failed[key] = ev.get("error", "")
-            elif ev["event"] == "stage_started":
-                failed.pop(key, None)
-            elif ev["event"] == "stage_finished":
-                seconds[key] = ev.get("seconds", 0.0)
+        history = self.run.stage_history()
         rows = []
         for day in range(1, self.cfg.days + 1):
             row: dict[str, Any] = {"day": day, "stages": {}, "metrics": {}}
             for s in STAGES:
-                st = stage_state(self.run, day, s)
-                if st != "done" and (day, s) in failed:
+                st = self.run.stage_state(day, s)
+                if st != "done" and (day, s) in history.failed:
                     st = "failed"
-                row["stages"][s] = {"state": st, "seconds": seconds.get((day, s))}
-                done = read_done(self.run.stage_dir(day, s))
+                row["stages"][s] = {"state": st, "seconds": history.seconds.get((day, s))}
+                done = self.run.done(day, s)
                 if done:
                     row["metrics"][s] = done.get("metrics", {})
             rows.append(row)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 from mdarqn_cli.errors import UserError
 
+LOCK_FILE = "lock"
+
 
 class CampaignLocked(UserError):
     """Another live process holds this campaign."""
@@ -24,7 +26,7 @@ class CampaignLock:
     """Context manager holding the campaign's lock for the life of this process's work."""
 
     def __init__(self, run_dir: Path):
-        self.path = Path(run_dir) / "lock"
+        self.path = Path(run_dir) / LOCK_FILE
         self._fd: int | None = None
 
     def acquire(self) -> None:
@@ -64,3 +66,28 @@ def _read_holder(fd: int) -> dict:
         return json.loads(raw) if raw.strip() else {}
     except (OSError, ValueError):
         return {}
+
+
+def read_holder(run_dir: str | Path) -> dict:
+    """What the lock file says of its last holder (pid, host, since); {} when absent or unreadable.
+
+    Read only: never takes the lock, so the holder may have died since (see `live_holder`)."""
+    try:
+        raw = (Path(run_dir) / LOCK_FILE).read_text()
+        info = json.loads(raw) if raw.strip() else {}
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def live_holder(run_dir: str | Path) -> int | None:
+    """The pid of the lock's last holder if that process is alive on this host, else None."""
+    info = read_holder(run_dir)
+    pid = info.get("pid")
+    if not isinstance(pid, int) or info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):
+        return None
+    return pid

@@ -16,9 +16,10 @@ from typing import Any
 
 from mdarqn_cli.constants import ACTIONS
 from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.rundir import STAGES, RunDir
 from mdarqn_cli.report import figures
 from mdarqn_cli.report.page import Figure, Section, write_page
-from mdarqn_cli.report.rundata import STAGES, RunData, is_campaign, read_run, sweep_member_dirs
+from mdarqn_cli.report.rundata import RunData, read_run, sweep_member_dirs
 from mdarqn_cli.report.tables import (
     Table,
     collection_table,
@@ -40,7 +41,7 @@ def report(path: str | Path, out: str | Path | None = None) -> Path:
     p = Path(path)
     if not p.exists():
         raise UserError(f"{path}: no such directory")
-    if is_campaign(p):
+    if RunDir(p).exists():
         return report_campaign(p, out)
     if sweep_member_dirs(p):
         return report_sweep(p, out)

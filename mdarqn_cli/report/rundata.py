@@ -1,33 +1,22 @@
 """Read a run directory (DESIGN.md section 3) into plain per-day records for the report.
 
-The report only reads: it never takes the campaign lock, never checks fingerprints and never needs the
-code the campaign was frozen with, so it works on a campaign in progress, on a finished one made by
-another version, and on members of a sweep. A stage counts as done when its DONE.json is readable; a
-`<stage>.partial/` folder is in progress; anything else is pending.
+The report only reads, through `RunDir`'s read-only methods: it never takes the campaign lock, never
+checks fingerprints and never needs the code the campaign was frozen with, so it works on a campaign in
+progress, on a finished one made by another version, and on members of a sweep. A stage counts as done
+when its DONE.json is readable; a `<stage>.partial/` folder is in progress; anything else is pending.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from mdarqn_cli.errors import UserError
+from mdarqn_cli.protocol.rundir import CAMPAIGN_FILE, STAGES, RunDir
 
-STAGES: tuple[str, ...] = ("collect", "augment", "learn", "update_target", "evaluate")
-CAMPAIGN_FILE = "campaign.yaml"
-DONE = "DONE.json"
-
-
-def _json(path: Path) -> Any | None:
-    """A JSON file's content, or None when it is absent or torn (a stage still writing it)."""
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
+#: The report's words for `RunDir.stage_state` (plus "failed", from the event journal).
+_STATE_WORDS = {"done": "done", "partial": "in progress", "pending": "pending"}
 
 
 @dataclass
@@ -114,38 +103,12 @@ class RunData:
         return sum(all(s == "done" for s in d.states.values()) for d in self.days)
 
 
-def is_campaign(path: Path) -> bool:
-    return (Path(path) / CAMPAIGN_FILE).is_file()
-
-
 def sweep_member_dirs(path: Path) -> list[Path]:
     """Subfolders that are campaigns (a sweep's members), sorted by name; the sweep spec is not needed."""
     p = Path(path)
     if not p.is_dir():
         return []
-    return sorted(d for d in p.iterdir() if d.is_dir() and is_campaign(d))
-
-
-def _stage_state(day_dir: Path, stage: str) -> str:
-    if _json(day_dir / stage / DONE) is not None:
-        return "done"
-    if (day_dir / f"{stage}.partial").exists() or (day_dir / stage).exists():
-        return "in progress"
-    return "pending"
-
-
-def _learn_curve(path: Path) -> list[dict[str, Any]]:
-    out = []
-    try:
-        lines = path.read_text().splitlines()
-    except OSError:
-        return out
-    for line in lines:
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            continue  # a torn last line of a stage that was killed
-    return out
+    return sorted(d for d in p.iterdir() if d.is_dir() and RunDir(d).exists())
 
 
 def _learn_means(done: dict[str, Any] | None, curve: list[dict[str, Any]],
@@ -167,63 +130,37 @@ def _learn_means(done: dict[str, Any] | None, curve: list[dict[str, Any]],
     return out or None
 
 
-def failed_stages(root: Path) -> set[tuple[int, str]]:
-    """(day, stage) whose last event in events.jsonl is a failure or an interruption; torn lines skipped."""
-    last: dict[tuple[int, str], str] = {}
-    try:
-        lines = (root / "events.jsonl").read_text().splitlines()
-    except OSError:
-        return set()
-    for line in lines:
-        try:
-            ev = json.loads(line)
-        except ValueError:
-            continue
-        if isinstance(ev, dict) and ev.get("stage") and ev.get("day") is not None:
-            last[(int(ev["day"]), str(ev["stage"]))] = str(ev.get("event"))
-    return {k for k, e in last.items() if e in ("stage_failed", "stage_interrupted")}
-
-
-def read_day(root: Path, day: int, streams: list[str],
-             failed: set[tuple[int, str]] | None = None) -> DayRecord:
+def read_day(run: RunDir, day: int, streams: list[str], failed: set[tuple[int, str]]) -> DayRecord:
     """What the run directory holds for `day`; stages not done contribute nothing but their state."""
-    dd = root / f"day_{day:02d}"
-    states = {s: _stage_state(dd, s) for s in STAGES}
+    states = {s: _STATE_WORDS[run.stage_state(day, s)] for s in STAGES}
     for s in STAGES:
-        if states[s] != "done" and (day, s) in (failed or set()):
+        if states[s] != "done" and (day, s) in failed:
             states[s] = "failed"
     rec = DayRecord(day=day, states=states)
     if rec.states["collect"] == "done":
-        summary = _json(dd / "collect" / "summary.json")
-        if not isinstance(summary, dict):
-            summary = (_json(dd / "collect" / DONE) or {}).get("metrics")
-        rec.collect = summary
+        summary = run.collect_summary(day)
+        rec.collect = summary if summary is not None else (run.done(day, "collect") or {}).get("metrics")
     if rec.states["learn"] == "done":
-        done = _json(dd / "learn" / DONE)
-        rec.learn_curve = _learn_curve(dd / "learn" / "metrics.jsonl")
+        done = run.done(day, "learn")
+        rec.learn_curve = run.learn_metrics(day)
         rec.learn = _learn_means(done, rec.learn_curve, streams)
         metrics = (done or {}).get("metrics", {})
         rec.learn_counts = {k: metrics.get(k) for k in ("updates", "experiences")}
     if rec.states["evaluate"] == "done":
-        ev = _json(dd / "evaluate" / "metrics.json")
-        rec.evaluate = ev if isinstance(ev, dict) else None
+        rec.evaluate = run.eval_metrics(day)
     return rec
 
 
 def read_run(path: str | Path) -> RunData:
     """Read a campaign's run directory; a path that is not one is a UserError."""
-    root = Path(path).resolve()
-    if not is_campaign(root):
+    rd = RunDir(path)
+    if not rd.exists():
         raise UserError(f"{path}: not a campaign directory (no {CAMPAIGN_FILE})")
-    try:
-        frozen = yaml.safe_load((root / CAMPAIGN_FILE).read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise UserError(f"{root / CAMPAIGN_FILE}: unreadable ({e})") from None
-    config = frozen.get("config") if isinstance(frozen, dict) else None
+    config = rd.frozen().get("config")
     if not isinstance(config, dict):
-        raise UserError(f"{root / CAMPAIGN_FILE}: no `config` mapping in it")
-    run = RunData(root=root, config=config, days=[])
+        raise UserError(f"{rd.campaign_file}: no `config` mapping in it")
+    run = RunData(root=rd.root, config=config, days=[])
     n_days = int(run.get("days", 14))
-    failed = failed_stages(root)
-    run.days = [read_day(root, d, run.streams, failed) for d in range(1, n_days + 1)]
+    failed = set(rd.stage_history().failed)
+    run.days = [read_day(rd, d, run.streams, failed) for d in range(1, n_days + 1)]
     return run

@@ -7,7 +7,6 @@ member that fails is retried (it resumes itself) and, after its retries, reporte
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import time
@@ -24,7 +23,7 @@ from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
 from mdarqn_cli.protocol.events import read_events
 from mdarqn_cli.protocol.lock import CampaignLock, CampaignLocked
-from mdarqn_cli.protocol.rundir import STAGES
+from mdarqn_cli.protocol.rundir import STAGES, RunDir
 from mdarqn_cli.sweep.local import default_workers, run_local
 from mdarqn_cli.sweep.member import EVENTS, KILL_ENV, append_sweep_event
 from mdarqn_cli.sweep.spec import SweepSpec
@@ -159,22 +158,6 @@ def _attempts(out: Path, sweep_run: str) -> dict[str, int]:
     return counts
 
 
-def _holder_alive(run: Path) -> int | None:
-    """The pid holding a member's lock, if it is alive on this host (read only: never takes the lock)."""
-    try:
-        info = json.loads((run / "lock").read_text() or "{}")
-    except (OSError, ValueError):
-        return None
-    pid = info.get("pid")
-    if not isinstance(pid, int) or info.get("host") != socket.gethostname():
-        return None
-    try:
-        os.kill(pid, 0)
-    except (ProcessLookupError, PermissionError):
-        return None
-    return pid
-
-
 def _day_cell(row: dict[str, Any]) -> str:
     states = [row["stages"][s]["state"] for s in STAGES]
     if all(s == "done" for s in states):
@@ -198,10 +181,10 @@ def member_rows(spec: SweepSpec) -> list[dict[str, Any]]:
             last[ev["member"]] = ev
     rows = []
     for m in spec.members:
-        run = spec.out / m.name
+        run = RunDir(spec.out / m.name)
         row: dict[str, Any] = {"name": m.name, "group": m.group, "days_total": m.config.days, "days_done": 0,
                                "cells": ["-"] * m.config.days, "state": "absent", "error": None}
-        if (run / "campaign.yaml").is_file():
+        if run.exists():
             try:
                 status = Campaign.open(run, check_code=False).status()
             except UserError as e:
@@ -212,7 +195,7 @@ def member_rows(spec: SweepSpec) -> list[dict[str, Any]]:
             row["days_total"] = len(status)
             row["days_done"] = sum(c == "done" for c in row["cells"])
             ev = last.get(m.name)
-            pid = _holder_alive(run)
+            pid = run.lock_holder()
             if row["days_done"] == row["days_total"]:
                 row["state"] = "done"
             elif pid is not None:

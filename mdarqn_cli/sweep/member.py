@@ -65,6 +65,7 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.protocol.campaign import Campaign
     from mdarqn_cli.protocol.fingerprint import describe_difference
+    from mdarqn_cli.protocol.rundir import RunDir
 
     name, run = job["name"], Path(job["run"])
     t0 = time.monotonic()
@@ -75,7 +76,7 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
         torch.set_num_threads(int(job["threads"]))
     try:
         cfg = from_dict(job["config"])
-        if (run / "campaign.yaml").is_file():
+        if RunDir(run).exists():
             c = Campaign.open(run)
             if c.cfg.to_dict() != cfg.to_dict():
                 diff = describe_difference(c.cfg.to_dict(), cfg.to_dict())
