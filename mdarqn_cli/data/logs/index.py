@@ -108,7 +108,6 @@ class LogIndex:
         if not verify and self._open_indexed():
             self.complete = True
             return
-        self.steps, self.chunks, self.channels, self.metadata = [], [], {}, {}
         try:
             self._scan()
         except BaseException:
@@ -119,6 +118,7 @@ class LogIndex:
 
     @property
     def lost_chunks(self) -> int:
+        """Chunks that failed their check, and unreadable records the scan skipped over."""
         return len(self.damaged)
 
     # -- a complete log: the library's summary and indexes
