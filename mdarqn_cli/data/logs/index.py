@@ -216,7 +216,7 @@ class LogIndex:
             if pos == MAGIC_SIZE and not isinstance(record, Header):
                 raise DataError(f"{self.path}: not an MCAP file (no header record)")
             if isinstance(record, Chunk):
-                self._scan_chunk(record, start, end, pending)
+                self._scan_chunk(record, start, pending)
             elif isinstance(record, Channel):
                 self.channels[record.id] = record.topic
             elif isinstance(record, Metadata) and record.name == METADATA_NAME:
@@ -230,7 +230,7 @@ class LogIndex:
         except Exception:
             self._stop(pos, "no MCAP magic after the footer")
 
-    def _scan_chunk(self, chunk: Chunk, start: int, end: int,
+    def _scan_chunk(self, chunk: Chunk, start: int,
                     pending: dict[str, list[tuple[int, int]]]) -> None:
         try:
             inner = breakup_chunk(chunk, validate_crc=True)
