@@ -122,3 +122,17 @@ def test_a_cut_inside_a_chunk_stops_at_that_chunk(tmp_path: Path) -> None:
         assert r.stopped_at == off and "cut short" in r.stop_reason and r.lost_chunks == 0
         assert len(r) == steps_before(layout, off)
         r.close()
+
+
+def test_a_damaged_closing_magic_makes_the_log_incomplete(tmp_path: Path) -> None:
+    """The library's summary reader does not look at the closing magic; the index does."""
+    path = tmp_path / "log.mcap"
+    write_in_one_go(path, 3, 100)
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary() is not None
+    with InteractionLogReader(path) as r:
+        assert not r.complete and len(r) == 3 and r.stopped_at == len(data) - 8
+        assert "magic" in r.stop_reason
