@@ -177,3 +177,17 @@ def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
     c = ceiling(infos)
     assert c["steps"] == 150 and c["accuracy"] >= 0.95
     assert c["fpr"] is not None and c["fpr"] <= 0.03
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="renders ~750 steps and trains a stream (2-4 minutes on 2 cores): set MDARQN_SLOW=1")
+def test_a_small_probe_learns_above_the_constant_baseline():
+    from mdarqn_cli.evaluation.probe import TRAIN_BASE, probe
+
+    r = probe(600, 150, epochs=3, streams=("depth",), seed=1)
+    assert r["train_steps"] == 600 and r["test_steps"] == 150
+    # the held-out worlds are calibration's, far from the training worlds
+    assert min(held_out_seeds(6, 1)) > TRAIN_BASE + 1000 * 1 + 24
+    assert r["accuracy"] > r["best_constant_accuracy"]
+    assert r["per_stream"]["depth"]["accuracy"] == r["accuracy"]  # one stream: the fused choice is its own
