@@ -19,6 +19,9 @@ import yaml
 
 from mdarqn_cli.errors import UserError
 
+#: The built-in experiments shipped with the package: `--config paper`, `mdarqn sweep table1`.
+BUILTIN_DIR = Path(__file__).resolve().parent / "experiments"
+
 PAPER_STEPS_PER_DAY = [2009, 2009, 620, 2009, 2009, 809, 583, 1105, 100, 422, 192, 46, 1009, 1009]
 
 
@@ -322,6 +325,33 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
+def builtin_names(kind: Literal["config", "sweep"] = "config") -> list[str]:
+    """Names of the built-in experiments (`paper`, `ablations/mdqn`) or sweeps (`table1`)."""
+    if kind == "sweep":
+        return sorted(p.stem for p in (BUILTIN_DIR / "sweeps").glob("*.yaml"))
+    return sorted([p.stem for p in BUILTIN_DIR.glob("*.yaml")]
+                  + [f"{p.parent.name}/{p.stem}" for p in BUILTIN_DIR.glob("ablations/*.yaml")])
+
+
+def find_config(name: str | Path, kind: Literal["config", "sweep"] = "config") -> Path:
+    """A config (or sweep spec) file: `name` as a path when that file exists, else the built-in of that
+    name (`paper`, `quick`, `ablations/mdqn`; sweeps: `table1`), so the defaults work from any folder."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    stem = str(name)[:-5] if str(name).endswith(".yaml") else str(name)
+    builtin = (BUILTIN_DIR / "sweeps" if kind == "sweep" else BUILTIN_DIR) / f"{stem}.yaml"
+    what = "sweep spec" if kind == "sweep" else "config file"
+    if p.is_absolute() or ".." in p.parts:
+        raise ConfigError([f"{name}: no such {what}"])
+    if builtin.is_file():
+        return builtin
+    names = builtin_names(kind)
+    close = difflib.get_close_matches(stem, names, n=1)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    raise ConfigError([f"{name}: no such {what} nor built-in {kind} ({hint}built-in: {', '.join(names)})"])
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """A YAML mapping from disk, or a ConfigError naming the file."""
     p = Path(path)
@@ -382,8 +412,8 @@ def apply_ablation(data: dict[str, Any], a: Ablation) -> dict[str, Any]:
 
 def resolve(config_path: str | Path | None = None, overrides: list[str] | None = None,
             ablation: Ablation | None = None) -> CampaignConfig:
-    """YAML file (or the defaults), then `--set` overrides, then the ablation flags; validated."""
-    data = read_yaml(config_path) if config_path else {}
+    """YAML file or built-in name (or the defaults), then `--set` overrides, then the ablation flags; validated."""
+    data = read_yaml(find_config(config_path)) if config_path else {}
     for text in overrides or []:
         set_dotted(data, *parse_override(text))
     apply_ablation(data, ablation or Ablation())

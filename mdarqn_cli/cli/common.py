@@ -9,6 +9,8 @@ from typing import Any
 
 import typer
 
+from mdarqn_cli.cli.logprogress import LogProgress
+
 RunOption = typer.Option(None, "--run", "-r", help="Campaign directory (default: $MDARQN_RUN, else the "
                          "campaign directory you stand in).", show_default=False)
 AcceptCodeOption = typer.Option(False, "--accept-code-change", help="Go on although the installed code differs "
@@ -17,15 +19,28 @@ QuietOption = typer.Option(False, "--quiet", "-q", help="No progress bars; JSON 
 
 
 class RichProgress:
-    """A progress-bar factory for stages: `with factory(label, total=n, completed=k) as bar: bar.advance()`."""
+    """A progress-bar factory for stages: `with factory(label, total=n, completed=k) as bar: bar.advance()`.
+
+    In a terminal, rich bars; with stderr not a terminal (a cluster job, `> log 2>&1`), plain lines every
+    $MDARQN_PROGRESS_SECONDS (default 30) and one line per finished stage; `quiet`: nothing.
+    """
 
     def __init__(self, quiet: bool = False):
-        self.quiet = quiet or not sys.stderr.isatty()
+        self.quiet = quiet
+        self.log = None if quiet or sys.stderr.isatty() else LogProgress()
+
+    def stage_finished(self, day: int, stage: str, seconds: float, metrics: dict[str, Any]) -> None:
+        if self.log is not None:
+            self.log.stage_finished(day, stage, seconds, metrics)
 
     @contextmanager
     def __call__(self, label: str, total: int, completed: int = 0):
         if self.quiet:
             yield _Silent()
+            return
+        if self.log is not None:
+            with self.log(label, total, completed) as bar:
+                yield bar
             return
         from rich.progress import (
             BarColumn,

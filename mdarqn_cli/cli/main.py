@@ -12,6 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import typer  # noqa: E402
 
 from mdarqn_cli import __version__  # noqa: E402
+from mdarqn_cli.cli.usage import CONTEXT_SETTINGS  # noqa: E402
 from mdarqn_cli.errors import StageFailed, UserError  # noqa: E402
 
 app = typer.Typer(
@@ -20,7 +21,8 @@ app = typer.Typer(
          "social action to take (wait, look, wave, handshake) from grey and depth video.\n\n"
          "Typical use: `mdarqn campaign new runs/paper --config experiments/paper.yaml`, then "
          "`mdarqn campaign run --run runs/paper`; after a crash, `mdarqn campaign resume --run runs/paper`.",
-    no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+    no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False, context_settings=CONTEXT_SETTINGS,
+    rich_markup_mode=None)  # plain help: the same text in a terminal and a log, no <bool> metavars
 
 GROUPS = ("campaign", "day", "stage", "env", "dataset", "sweep", "report", "bench", "evalcmd", "demo")
 
@@ -52,8 +54,9 @@ for _name in GROUPS:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: user mistakes become one line on stderr and exit code 2."""
+    args = sys.argv[1:] if argv is None else list(argv)
     try:
-        rv = app(args=argv, standalone_mode=False)
+        rv = app(args=args or ["--help"], prog_name="mdarqn", standalone_mode=False)
         if isinstance(rv, int) and rv:
             sys.exit(rv)
     except UserError as e:
@@ -68,16 +71,10 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         typer.echo("interrupted: rerun the same command to resume from the last checkpoint", err=True)
         sys.exit(130)
-    except Exception as e:  # click usage errors
-        import click
+    except Exception as e:  # usage errors of click or typer's vendored click: one line, exit 2
+        from mdarqn_cli.cli.usage import handle
 
-        if isinstance(e, click.exceptions.ClickException):
-            e.show()
-            sys.exit(2)
-        if isinstance(e, click.exceptions.Abort):
-            typer.echo("aborted", err=True)
-            sys.exit(1)
-        raise
+        handle(e)
 
 
 if __name__ == "__main__":

@@ -1,14 +1,15 @@
 """Fig. 3-style attention overlays: first and last of the 8 frames, the attention heat map over the last,
-and the fused W/L/H/S values with the chosen and the oracle's action (paper section VI)."""
+and the fused W/L/H/S values (the paper's letters, with a legend) with the chosen and the oracle's action
+(paper section VI)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
-from mdarqn_cli.constants import ACTIONS, CROP
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, CROP
 from mdarqn_cli.data.augment import apply_crop, centre_box
 
 
@@ -34,13 +35,17 @@ def overlay_png(path: Path, gray: np.ndarray, beta_last: np.ndarray | None, q_fu
     else:
         mixed = base
     panel = np.concatenate([np.stack([first] * 3, -1), np.stack([last] * 3, -1), mixed.astype(np.uint8)], axis=1)
-    canvas = Image.new("RGB", (panel.shape[1], panel.shape[0] + 34), "white")
+    canvas = Image.new("RGB", (panel.shape[1], panel.shape[0] + 51), "white")
     canvas.paste(Image.fromarray(np.ascontiguousarray(panel)), (0, 0))
     d = ImageDraw.Draw(canvas)
-    vals = "  ".join(f"{a[0].upper()}={v:.3f}" for a, v in zip(("W", "L", "H", "S"), q_fused, strict=True))
+    font = ImageFont.load_default(size=12)  # a scalable font: the bitmap one squeezes spaces away
+    vals = "   ".join(f"{k}={v:.3f}" for k, v in zip(ACTION_LETTERS, q_fused, strict=True))
     ok = acceptable is not None and chosen in acceptable
-    d.text((4, panel.shape[0] + 2), vals, fill="black")
-    d.text((4, panel.shape[0] + 17), f"chosen: {ACTIONS[chosen]}   oracle: "
-           f"{ACTIONS[oracle_best] if oracle_best is not None else '?'}   {'acceptable' if ok else 'NOT acceptable'}",
-           fill="darkgreen" if ok else "darkred")
+    y = panel.shape[0] + 2
+    d.text((4, y), vals, fill="black", font=font)
+    d.text((4, y + 16), f"chosen: {ACTIONS[chosen]}    oracle: "
+           f"{ACTIONS[oracle_best] if oracle_best is not None else '?'}    {'acceptable' if ok else 'NOT acceptable'}",
+           fill="darkgreen" if ok else "darkred", font=font)
+    d.text((4, y + 32), "fused Q of " + ", ".join(f"{k} {a}" for k, a in zip(ACTION_LETTERS, ACTIONS, strict=True)),
+           fill="dimgray", font=font)
     canvas.save(path, format="PNG")

@@ -21,6 +21,7 @@ from mdarqn_cli import __version__
 from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
+from mdarqn_cli.protocol.device import check_device, device_problem
 from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state
 from mdarqn_cli.protocol.events import append_event, read_events
 from mdarqn_cli.protocol.fingerprint import code_fingerprint, describe_difference
@@ -74,6 +75,7 @@ class Campaign:
                             f"`mdarqn campaign resume --run {path}` or choose another name")
         if run.root.exists() and any(run.root.iterdir()):
             raise UserError(f"{run.root}: directory exists and is not empty")
+        check_device(cfg.device)
         if cfg.precision == "auto":  # frozen as what it means on this machine, so a resume elsewhere is honest
             from mdarqn_cli.protocol.stages.common import resolved_precision
 
@@ -185,10 +187,27 @@ class Campaign:
     def run_stage(self, stage: str, day: int) -> tuple[bool, dict[str, Any]]:
         """Run one stage of one day (and the test set first when evaluate needs it)."""
         self._check_day(day)
+        problem = device_problem(self.cfg.device)
+        if problem:
+            raise UserError(f"{self.run.root} learns on {self.cfg.device}: {problem.partition(': ')[2]}; or move "
+                            f"it: `mdarqn campaign set-device --run {self.run.root} cpu`")
         with self.locked():
             if stage == "evaluate" and stage_state(self.run, 0, "testset") != "done":
+                t0 = time.monotonic()
                 run_stage(self.run, self.cfg, stage_module("testset"), 0, progress=self.progress, quiet=self.quiet)
-            return run_stage(self.run, self.cfg, stage_module(stage), day, progress=self.progress, quiet=self.quiet)
+                self._finished(0, "testset", time.monotonic() - t0, {})
+            t0 = time.monotonic()
+            ran, done = run_stage(self.run, self.cfg, stage_module(stage), day, progress=self.progress,
+                                  quiet=self.quiet)
+            if ran:
+                self._finished(day, stage, time.monotonic() - t0, done.get("metrics") or {})
+            return ran, done
+
+    def _finished(self, day: int, stage: str, seconds: float, metrics: dict[str, Any]) -> None:
+        """Tell the progress reporter (when it wants to know) that a stage finished: one line in a log."""
+        note = getattr(self.progress, "stage_finished", None)
+        if note is not None:
+            note(day, stage, seconds, metrics)
 
     def run_day(self, day: int, *, force: bool = False) -> list[tuple[str, bool]]:
         """All five stages of `day`; refuses when the day before is not done."""
@@ -228,6 +247,12 @@ class Campaign:
                     gone.append(d)
             append_event(self.run.root, "days_discarded", days=gone)
         return gone
+
+    def set_device(self, device: str, *, discard: bool = False) -> dict[str, Any]:
+        """Move the campaign to `device` (journalled as `device_changed`); see `protocol.device.set_device`."""
+        from mdarqn_cli.protocol.device import set_device
+
+        return set_device(self, device, discard=discard)
 
     # ------------------------------------------------------------------ inspecting
     def _check_day(self, day: int) -> None:

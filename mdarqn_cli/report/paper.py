@@ -54,11 +54,11 @@ def real_robot_day(day: int) -> RealRobotDay | None:
 TABLE1_ROWS: tuple[str, ...] = ("MDARQN(Aug)", "MDARQN", "MDQN")
 TABLE1_METRICS: tuple[str, ...] = ("accuracy", "tpr", "fpr", "handshake_ratio")
 
-#: The paper's reported values (section VI). Only the handshake ratios of the trained greedy policies
-#: (0.74 for MDARQN with augmentation, 0.48 for MDQN) are carried here; the accuracy / TPR / FPR cells
-#: were not available to verify when this table was written and stay None (shown as "n/a"), never guessed.
+#: The paper's Table I (Qureshi et al., ICRA 2017, section VI; /work/shared/FACTS.md): accuracy, TPR and FPR
+#: as fractions (the paper prints percent) on its 560-step test set, and the live handshake ratio of the
+#: trained greedy policy; the paper reports no handshake ratio for MDARQN without augmentation (None).
 PAPER_TABLE1: dict[str, dict[str, float | None]] = {
-    "MDARQN(Aug)": {"accuracy": None, "tpr": None, "fpr": None, "handshake_ratio": 0.74},
-    "MDARQN": {"accuracy": None, "tpr": None, "fpr": None, "handshake_ratio": None},
-    "MDQN": {"accuracy": None, "tpr": None, "fpr": None, "handshake_ratio": 0.48},
+    "MDARQN(Aug)": {"accuracy": 0.952, "tpr": 0.905, "fpr": 0.0315, "handshake_ratio": 0.74},
+    "MDARQN": {"accuracy": 0.913, "tpr": 0.827, "fpr": 0.0577, "handshake_ratio": None},
+    "MDQN": {"accuracy": 0.953, "tpr": 0.907, "fpr": 0.0309, "handshake_ratio": 0.48},
 }

@@ -30,7 +30,7 @@ from typing import Any
 
 import yaml
 
-from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict, read_yaml, set_dotted
+from mdarqn_cli.config import CampaignConfig, ConfigError, find_config, from_dict, read_yaml, set_dotted
 
 ALIASES: dict[str, str] = {
     "model": "agent.model",
@@ -169,11 +169,9 @@ def _join(head_name: str | None, head: list[tuple[str, str]], grid: list[tuple[s
 
 
 def load_spec(path: str | Path, out: str | Path | None = None) -> SweepSpec:
-    """Read, expand and validate a spec; every member's config is resolved now, so a bad override is
+    """Read (a path, or a built-in sweep's name: `table1`), expand and validate a spec; every member's config is resolved now, so a bad override is
     reported (one line per problem, naming the member) before any campaign starts."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError([f"{path}: no such sweep spec"])
+    path = find_config(path, "sweep")
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as e:
