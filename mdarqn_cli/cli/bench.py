@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 
-def bench(json_out: Path | None = typer.Option(None, "--json", help="Write the results as JSON here."),
+def bench(json_out: Path | None = typer.Option(None, "--json", metavar="FILE", help="Write the results as JSON here."),
           quick: bool = typer.Option(False, "--quick", help="Tiny sizes: checks the benchmark runs (seconds); "
                                                             "the figures are not representative."),
           learn_day: bool = typer.Option(False, "--learn-day", help="Also run and time one paper-scale learn "

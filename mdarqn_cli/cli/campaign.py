@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RichProgress, RunOption
-from mdarqn_cli.config import Ablation, resolve, to_yaml
+from mdarqn_cli.config import Ablation, builtin_names, resolve, to_yaml
 from mdarqn_cli.protocol.campaign import Campaign
 from mdarqn_cli.protocol.rundir import STAGES, find_run
 
@@ -28,20 +28,32 @@ def open_campaign(run: str | None, quiet: bool, accept_code_change: bool = False
 
 @app.command("new")
 def new(
-    name: str = typer.Argument(..., help="Campaign name (created under runs/) or a directory path."),
-    config: Path = typer.Option(None, "--config", "-c", help="YAML config, e.g. experiments/paper.yaml "
-                                "(default: the paper's protocol with built-in defaults)."),
-    set_: list[str] = typer.Option([], "--set", help="Override a key: --set learn.lr=0.0001 (repeatable)."),
+    name: str = typer.Argument(..., metavar="NAME", help="Campaign name (created under runs/) or a directory "
+                               "path, e.g. runs/paper."),
+    config: str = typer.Option(None, "--config", "-c", metavar="NAME|FILE", help="A built-in experiment ("
+                               f"{', '.join(n for n in builtin_names() if '/' not in n)}, ablations/NAME) or a "
+                               "YAML file (default: the paper's protocol "
+                               "with built-in defaults)."),
+    set_: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="Override a key: --set learn.lr=0.0001 "
+                                   "(repeatable)."),
     augment: bool = typer.Option(None, "--augment/--no-augment", help="Ablate the crop/mirror augmentation."),
     attention: bool = typer.Option(None, "--attention/--no-attention", help="Ablate attention (uniform beta)."),
-    model: str = typer.Option(None, "--model", help="mdarqn (recurrent attention) or mdqn (the baseline)."),
-    streams: str = typer.Option(None, "--streams", help="gray,depth (default both) or a single stream."),
-    penalty: float = typer.Option(None, "--penalty", help="Reward of a failed handshake is -PENALTY (Fig. 5)."),
-    env: str = typer.Option(None, "--env", help="sim (MuJoCo world) or recorded (MCAP logs, with --logs)."),
-    logs: list[str] = typer.Option(None, "--logs", help="Interaction logs for --env recorded (repeatable)."),
-    seed: int = typer.Option(None, "--seed", help="Campaign seed: every random stream derives from it."),
-    device: str = typer.Option(None, "--device", help="cpu or cuda."),
-    precision: str = typer.Option(None, "--precision", help="fp32, bf16 or auto."),
+    model: str = typer.Option(None, "--model", metavar="mdarqn|mdqn", help="mdarqn (recurrent attention) or "
+                              "mdqn (the baseline)."),
+    streams: str = typer.Option(None, "--streams", metavar="STREAMS", help="gray,depth (default both) or a "
+                                "single stream."),
+    penalty: float = typer.Option(None, "--penalty", metavar="PENALTY", help="Reward of a failed handshake is "
+                                  "-PENALTY (Fig. 5)."),
+    env: str = typer.Option(None, "--env", metavar="sim|recorded", help="sim (MuJoCo world) or recorded (MCAP "
+                            "logs, with --logs)."),
+    logs: list[str] = typer.Option(None, "--logs", metavar="LOG", help="Interaction logs for --env recorded "
+                                   "(repeatable)."),
+    seed: int = typer.Option(None, "--seed", metavar="SEED", help="Campaign seed: every random stream derives "
+                             "from it."),
+    device: str = typer.Option(None, "--device", metavar="DEVICE", help="cpu (default) or cuda[:N] (needs a "
+                               "CUDA build of torch; checked now)."),
+    precision: str = typer.Option(None, "--precision", metavar="fp32|bf16|auto", help="fp32, bf16 or auto "
+                                  "(bf16 where the processor has bf16 units)."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the resolved config and write nothing."),
 ) -> None:
     """Freeze a resolved config into a new run directory (config file, then --set, then flags)."""
@@ -57,15 +69,18 @@ def new(
                f"streams {','.join(cfg.agent.streams)}\nnext: mdarqn campaign run --run {c.run.root}")
 
 
+UntilOption = typer.Option(None, "--until-day", metavar="DAY", help="Stop after this day.")
+
+
 @app.command("run")
-def run_(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
+def run_(run: str = RunOption, until_day: int = UntilOption,
          quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Run every stage not yet done, day by day (the same as resume)."""
     _resume(run, until_day, quiet, accept_code_change)
 
 
 @app.command("resume")
-def resume(run: str = RunOption, until_day: int = typer.Option(None, "--until-day", help="Stop after this day."),
+def resume(run: str = RunOption, until_day: int = UntilOption,
            quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Continue an interrupted campaign from its last checkpoint: done stages are skipped."""
     _resume(run, until_day, quiet, accept_code_change)
@@ -119,6 +134,15 @@ def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", hel
                   _fmt(ev.get("accuracy")), _fmt(ev.get("handshake_ratio"))]
         t.add_row(str(r["day"]), *cells)
     Console().print(t)
+    typer.echo(status_summary(c.run.root))
+
+
+def status_summary(root: Path) -> str:
+    """The report page's summary in one line (last evaluated day, baselines, ceiling, the paper)."""
+    from mdarqn_cli.report.rundata import read_run
+    from mdarqn_cli.report.summary import campaign_summary, summary_line
+
+    return "summary: " + summary_line(campaign_summary(read_run(root)))
 
 
 def _fmt(v: float | None) -> str:
@@ -127,12 +151,15 @@ def _fmt(v: float | None) -> str:
 
 @app.command("fork")
 def fork(
-    parent: str = typer.Argument(..., help="The campaign to branch from (its days before --from-day must be done)."),
+    parent: str = typer.Argument(..., metavar="PARENT", help="The campaign to branch from (its days before "
+                                 "--from-day must be done)."),
     new_name: str = typer.Argument(..., metavar="NEW", help="Name (under runs/) or directory of the new campaign."),
-    from_day: int = typer.Option(..., "--from-day", help="First day that differs; days before it are shared."),
-    set_: list[str] = typer.Option([], "--set", help="Override a key from that day on: --set learn.lr=0.0001."),
+    from_day: int = typer.Option(..., "--from-day", metavar="DAY", help="First day that differs (2..the "
+                                 "parent's days); days before it are shared."),
+    set_: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="Override a key from that day on: "
+                                   "--set learn.lr=0.0001, --set device=cuda."),
     augment: bool = typer.Option(None, "--augment/--no-augment", help="Ablate augmentation from that day on."),
-    penalty: float = typer.Option(None, "--penalty", help="Failure penalty from that day on."),
+    penalty: float = typer.Option(None, "--penalty", metavar="PENALTY", help="Failure penalty from that day on."),
 ) -> None:
     """Branch a campaign: share days 1..N-1 of PARENT (referenced, not copied), differ from day N on."""
     from mdarqn_cli.config import Ablation
@@ -141,3 +168,25 @@ def fork(
                       Ablation(augment=augment, penalty=penalty))
     typer.echo(f"forked {c.run.root} from {parent} at day {from_day} (days 1..{from_day - 1} shared)\n"
                f"next: mdarqn campaign run --run {c.run.root}")
+
+
+@app.command("set-device")
+def set_device(device: str = typer.Argument(..., metavar="DEVICE", help="cpu or cuda[:N]."), run: str = RunOption,
+               discard: bool = typer.Option(False, "--discard", help="Also discard the days whose stages were "
+                                            "done on the old device (the device is part of their fingerprints)."),
+               ) -> None:
+    """Move a campaign to another device (results may differ between devices); recorded in events.jsonl.
+
+    Allowed while no agent stage is done (a campaign that failed on its first day), or with --discard; to keep
+    finished days, fork instead: `mdarqn campaign fork RUN NEW --from-day N --set device=cuda`.
+    """
+    c = Campaign.open(find_run(run), check_code=False)
+    change = c.set_device(device, discard=discard)
+    if not change["changed"]:
+        typer.echo(f"{c.run.root} already runs on {device}")
+        return
+    gone = (f"; discarded days {change['discarded_days']}" if change["discarded_days"] else "") + (
+        f"; discarded work in progress: {', '.join(change['discarded_partial'])}" if change["discarded_partial"]
+        else "")
+    typer.echo(f"{c.run.root}: device {change['old']} -> {change['new']} (recorded in events.jsonl){gone}\n"
+               f"next: mdarqn campaign resume --run {c.run.root}")

@@ -11,11 +11,13 @@ import typer
 
 from mdarqn_cli.cli.logprogress import LogProgress
 
-RunOption = typer.Option(None, "--run", "-r", help="Campaign directory (default: $MDARQN_RUN, else the "
-                         "campaign directory you stand in).", show_default=False)
+RunOption = typer.Option(None, "--run", "-r", metavar="RUN", help="Campaign directory, e.g. runs/paper (default: "
+                         "$MDARQN_RUN, else the campaign directory you stand in).", show_default=False)
 AcceptCodeOption = typer.Option(False, "--accept-code-change", help="Go on although the installed code differs "
                                 "from the code the campaign was frozen with (recorded in events.jsonl).")
-QuietOption = typer.Option(False, "--quiet", "-q", help="No progress bars; JSON lines on stdout for scripts.")
+QuietOption = typer.Option(False, "--quiet", "-q", help="No progress output; JSON lines on stdout for scripts. "
+                           "(Without it: bars in a terminal, else a line every $MDARQN_PROGRESS_SECONDS, default 30, "
+                           "and one per finished stage.)")
 
 
 class RichProgress:
@@ -94,3 +96,17 @@ def emit(obj: Any, quiet: bool) -> None:
         print(json.dumps(obj, sort_keys=True))
     else:
         typer.echo(obj if isinstance(obj, str) else json.dumps(obj, indent=1, sort_keys=True))
+
+
+def day_range_hint() -> str:
+    """`1..N` of the campaign at hand ($MDARQN_RUN or the directory you stand in) for --help, else in words."""
+    try:
+        import yaml
+
+        from mdarqn_cli.protocol.rundir import find_run
+
+        run = find_run(None)
+        days = int(yaml.safe_load(run.campaign_file.read_text())["config"]["days"])
+        return f"1..{days} in {run.root.name}"
+    except Exception:  # help must never fail: no campaign at hand, or an unreadable one
+        return "1..the campaign's days (`mdarqn campaign status --run RUN` lists them)"

@@ -20,7 +20,7 @@ def _existing(path: Path) -> Path:
 
 
 @app.command("info")
-def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
+def info(log: Path = typer.Argument(..., metavar="LOG", help="An interaction log (.mcap)."),
          as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")) -> None:
     """Days, steps, action counts, rewards, handshake successes and failures, duration, completeness."""
     from mdarqn_cli.data.logs import dataset_info
@@ -45,8 +45,8 @@ def info(log: Path = typer.Argument(..., help="An interaction log (.mcap)."),
 
 
 @app.command("recover")
-def recover(log: Path = typer.Argument(..., help="A log cut short by a crash."),
-            out: Path = typer.Argument(..., help="Where to write the complete, indexed copy.")) -> None:
+def recover(log: Path = typer.Argument(..., metavar="LOG", help="A log cut short by a crash."),
+            out: Path = typer.Argument(..., metavar="OUT", help="Where to write the complete, indexed copy.")) -> None:
     """Rewrite every complete step of LOG into a complete, indexed OUT."""
     from mdarqn_cli.data.logs import recover as recover_log
 
@@ -57,13 +57,14 @@ def recover(log: Path = typer.Argument(..., help="A log cut short by a crash."),
 
 
 @app.command("import-deephri")
-def import_deephri(src: Path = typer.Argument(..., help="The authors' layout: Depth/ep<N>/, [RGB/ep<N>/], "
-                                               "action_history.dat, reward_history.dat."),
-                   out: Path = typer.Argument(..., help="The interaction log to write (.mcap)."),
-                   days: str = typer.Option("", "--days", help="Days to import: 1,2 or 1-3 (default all 14)."),
-                   limit_steps: int = typer.Option(None, "--limit-steps", min=1,
+def import_deephri(src: Path = typer.Argument(..., metavar="SRC", help="The authors' layout: Depth/ep<N>/, "
+                                               "[RGB/ep<N>/], action_history.dat, reward_history.dat."),
+                   out: Path = typer.Argument(..., metavar="OUT", help="The interaction log to write (.mcap)."),
+                   days: str = typer.Option("", "--days", metavar="DAYS",
+                                            help="Days to import: 1,2 or 1-3 (default all 14)."),
+                   limit_steps: int = typer.Option(None, "--limit-steps", min=1, metavar="N",
                                                    help="Import only the first N steps of each day."),
-                   failure_penalty: float = typer.Option(0.1, "--failure-penalty",
+                   failure_penalty: float = typer.Option(0.1, "--failure-penalty", metavar="PENALTY",
                                                          help="Reward of a failed handshake is minus this.")
                    ) -> None:
     """Import the authors' released dataset layout into a logged-only interaction log."""

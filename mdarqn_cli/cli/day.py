@@ -5,13 +5,14 @@ from __future__ import annotations
 import typer
 
 from mdarqn_cli.cli.campaign import open_campaign
-from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RunOption, emit
+from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RunOption, day_range_hint, emit
 
 app = typer.Typer(help="Run one day of a campaign.", no_args_is_help=True)
 
 
 @app.command("run")
-def run(day: int = typer.Option(..., "--day", "-d", help="Day number, 1..14."), run: str = RunOption,
+def run(day: int = typer.Option(..., "--day", "-d", metavar="DAY", help=f"Day number, {day_range_hint()}."),
+        run: str = RunOption,
         force: bool = typer.Option(False, "--force", help="Discard this day and every later day, then rerun it."),
         yes: bool = typer.Option(False, "--yes", "-y", help="Do not ask before discarding with --force."),
         quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:

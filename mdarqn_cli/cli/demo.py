@@ -15,9 +15,11 @@ def register(app: typer.Typer) -> None:
     app.command("demo")(demo)
 
 
-def demo(config: Path = typer.Option(Path("experiments/quick.yaml"), "--config", "-c",
-                                     help="The campaign to run (default: the quick 14-day campaign)."),
-         out: Path = typer.Option(None, "--out", help="Run directory (default: runs/demo-<time>)."),
+def demo(config: str = typer.Option("quick", "--config", "-c", metavar="NAME|FILE",
+                                    help="The campaign to run: a built-in experiment or a YAML file (default: "
+                                    "quick, the scaled-down 14-day campaign)."),
+         out: Path = typer.Option(None, "--out", metavar="DIR", help="Run directory (default: "
+                                  "./runs/demo-<time>, under the folder you run it from)."),
          quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars.")) -> None:
     """Create and run a fresh campaign end to end, write its report and print a Table I-style summary."""
     from mdarqn_cli.config import resolve
@@ -33,6 +35,7 @@ def demo(config: Path = typer.Option(Path("experiments/quick.yaml"), "--config",
     c.resume()
     page = report(c.run.root)
     typer.echo(summary(c))
+    typer.echo(baselines_lines(c.run.root))
     typer.echo(f"\n{cfg.days} days in {time.monotonic() - t0:.0f} s. Artifacts: {c.run.root}\n"
                f"Report: {page}\nStatus: mdarqn campaign status --run {c.run.root}")
 
@@ -50,6 +53,18 @@ def summary(c) -> str:
         lines.append(f"{d:3d}  {s['steps']:5d}  {s['handshake_success']:4d}/{s['handshake_failure']:<5d} "
                      f"{_f(f['accuracy'])}  {_f(f['tpr'])}  {_f(f['fpr'])}  {_f(lv['handshake_ratio'])} "
                      f"({lv['handshake_success']}/{lv['handshake_attempts']})")
+    return "\n".join(lines)
+
+
+def baselines_lines(root: Path) -> str:
+    """The campaign's last evaluated day beside the baselines, the ceiling and the paper (the report's summary)."""
+    from mdarqn_cli.report.rundata import read_run
+    from mdarqn_cli.report.summary import campaign_summary, summary_table
+
+    t = summary_table(campaign_summary(read_run(root)))
+    width = max(len(r[0]) for r in t.rows)
+    lines = ["", f"{'':{width}}  " + "  ".join(f"{c:>15}" for c in t.columns[1:])]
+    lines += [f"{r[0]:{width}}  " + "  ".join(f"{v:>15}" for v in r[1:]) for r in t.rows]
     return "\n".join(lines)
 
 

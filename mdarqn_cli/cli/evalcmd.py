@@ -7,14 +7,15 @@ import json
 import typer
 
 from mdarqn_cli.cli.campaign import open_campaign
-from mdarqn_cli.cli.common import QuietOption, RunOption
+from mdarqn_cli.cli.common import QuietOption, RunOption, day_range_hint
 
 
 def register(app: typer.Typer) -> None:
     app.command("eval")(eval_)
 
 
-def eval_(day: int = typer.Option(None, "--day", "-d", help="Day to evaluate (default: the last learned day)."),
+def eval_(day: int = typer.Option(None, "--day", "-d", metavar="DAY", help=f"Day to evaluate, {day_range_hint()} "
+                                   "(default: the last learned day)."),
           run: str = RunOption, quiet: bool = QuietOption) -> None:
     """Evaluate a day's network: accuracy, TPR, FPR on the test set and the live handshake ratio."""
     c = open_campaign(run, quiet)
@@ -25,7 +26,7 @@ def eval_(day: int = typer.Option(None, "--day", "-d", help="Day to evaluate (de
         if not learned:
             from mdarqn_cli.errors import UserError
 
-            raise UserError("no day has learned yet: run `mdarqn day run --day 1` first")
+            raise UserError(f"no day has learned yet: run `mdarqn day run --day 1 --run {c.run.root}` first")
         day = learned[-1]
     _, done = c.run_stage("evaluate", day)
     m = json.loads((c.run.stage_dir(day, "evaluate") / "metrics.json").read_text())

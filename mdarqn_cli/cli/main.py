@@ -19,7 +19,7 @@ app = typer.Typer(
     name="mdarqn",
     help="Reproduce and extend MDARQN (Qureshi et al., ICRA 2017): a robot learns over a 14-day campaign which "
          "social action to take (wait, look, wave, handshake) from grey and depth video.\n\n"
-         "Typical use: `mdarqn campaign new runs/paper --config experiments/paper.yaml`, then "
+         "Typical use: `mdarqn campaign new runs/paper --config paper`, then "
          "`mdarqn campaign run --run runs/paper`; after a crash, `mdarqn campaign resume --run runs/paper`.",
     no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False, context_settings=CONTEXT_SETTINGS,
     rich_markup_mode=None)  # plain help: the same text in a terminal and a log, no <bool> metavars

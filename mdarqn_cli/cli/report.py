@@ -13,8 +13,10 @@ HELP = ("Write PATH/report/index.html (self-contained, figures beside it) and in
 
 
 def report(
-    path: Path = typer.Argument(..., help="A campaign's run directory, or a sweep's folder of campaigns."),
-    out: Path = typer.Option(None, "--out", "-o", help="Where to write the page (default PATH/report)."),
+    path: Path = typer.Argument(..., metavar="PATH", help="A campaign's run directory (runs/paper), or a sweep's "
+                                "folder of campaigns (runs/table1)."),
+    out: Path = typer.Option(None, "--out", "-o", metavar="DIR", help="Where to write the page (default "
+                             "PATH/report)."),
     open_: bool = typer.Option(False, "--open", help="Open the page in a web browser afterwards."),
 ) -> None:
     """Write PATH/report/index.html (self-contained, figures beside it) and index.md.

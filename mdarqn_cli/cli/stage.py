@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from mdarqn_cli.cli.campaign import open_campaign
-from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RunOption, emit
+from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RunOption, day_range_hint, emit
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.rundir import STAGES
 
@@ -13,8 +13,9 @@ app = typer.Typer(help="Run a single stage.", no_args_is_help=True)
 
 
 @app.command("run")
-def run(stage: str = typer.Argument(..., help=f"One of: {', '.join(STAGES)}."),
-        day: int = typer.Option(..., "--day", "-d", help="Day number."), run: str = RunOption,
+def run(stage: str = typer.Argument(..., metavar="STAGE", help=f"One of: {', '.join(STAGES)}."),
+        day: int = typer.Option(..., "--day", "-d", metavar="DAY", help=f"Day number, {day_range_hint()}."),
+        run: str = RunOption,
         quiet: bool = QuietOption, accept_code_change: bool = AcceptCodeOption) -> None:
     """Run STAGE of DAY; its inputs (upstream stages) must be done."""
     if stage not in STAGES:

@@ -25,28 +25,29 @@ class _SweepGroup(TyperGroup):
 app = typer.Typer(
     cls=_SweepGroup, no_args_is_help=True,
     help="Run a sweep: one campaign per member of a grid and/or list of overrides over a base config "
-         "(e.g. experiments/sweeps/table1.yaml). `mdarqn sweep SPEC.yaml` is short for `mdarqn sweep run "
-         "SPEC.yaml`. Members go to runs/<sweep name>/<member>/ (or --out DIR/<member>); running the same "
-         "command again resumes every unfinished member.")
+         "(a built-in sweep by name: table1 is Table I, penalty is Fig. 5; or a spec file). `mdarqn sweep SPEC` "
+         "is short for `mdarqn sweep run SPEC`. Members go to runs/<sweep name>/<member>/ (or --out "
+         "DIR/<member>); running the same command again resumes every unfinished member.")
 
-OutOption = typer.Option(None, "--out", "-o", help="Sweep directory (default: runs/<sweep name>).",
+OutOption = typer.Option(None, "--out", "-o", metavar="DIR", help="Sweep directory (default: runs/<sweep name>).",
                          show_default=False)
 
 
 @app.command("run")
 def run(
-    spec: Path = typer.Argument(..., help="Sweep spec YAML, e.g. experiments/sweeps/table1.yaml."),
-    backend: str = typer.Option("local", "--backend", "-b", help="local (worker processes) or ray "
-                                "(needs Ray: pip install 'ray>=2.40')."),
-    workers: int = typer.Option(None, "--workers", "-w", help="Local backend: members run at once, "
+    spec: Path = typer.Argument(..., metavar="SPEC", help="A built-in sweep (table1, penalty, smoke) or a sweep "
+                                "spec YAML file."),
+    backend: str = typer.Option("local", "--backend", "-b", metavar="local|ray", help="local (worker processes) "
+                                "or ray (needs Ray: pip install 'ray>=2.40')."),
+    workers: int = typer.Option(None, "--workers", "-w", metavar="N", help="Local backend: members run at once, "
                                 f"each with cores/N torch threads (default: half the cores, here "
                                 f"{default_workers()}).", show_default=False),
-    address: str = typer.Option(None, "--address", help="Ray backend: address of an existing cluster "
-                                "(default: start a local Ray)."),
+    address: str = typer.Option(None, "--address", metavar="ADDRESS", help="Ray backend: address of an existing "
+                                "cluster: HOST:PORT, ray://HOST:PORT or auto (default: start a local Ray)."),
     out: Path = OutOption,
-    retries: int = typer.Option(None, "--retries", help="Attempts after the first for a failing member "
+    retries: int = typer.Option(None, "--retries", metavar="N", help="Attempts after the first for a failing member "
                                 "(default: the spec's `retries`, else 2).", show_default=False),
-    member: list[str] = typer.Option([], "--member", "-m", help="Only this member (repeatable)."),
+    member: list[str] = typer.Option([], "--member", "-m", metavar="MEMBER", help="Only this member (repeatable)."),
     json_: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Create or resume every member; a failing member is retried, then reported, and the others go on.
@@ -83,7 +84,8 @@ def _summary(result: SweepResult) -> None:
 
 
 @app.command("status")
-def status(spec: Path = typer.Argument(..., help="Sweep spec YAML."), out: Path = OutOption,
+def status(spec: Path = typer.Argument(..., metavar="SPEC", help="A built-in sweep's name or a sweep spec YAML."),
+           out: Path = OutOption,
            json_: bool = typer.Option(False, "--json", help="Machine-readable.")) -> None:
     """Members x days: done, the stage a day is in, FAILED:<stage>, or - (not started)."""
     s = load_spec(spec, out)

@@ -21,7 +21,7 @@ from mdarqn_cli import __version__
 from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.atomic import write_text
-from mdarqn_cli.protocol.device import check_device, device_problem
+from mdarqn_cli.protocol.device import CUDA_INSTALL, check_device, device_problem
 from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state
 from mdarqn_cli.protocol.events import append_event, read_events
 from mdarqn_cli.protocol.fingerprint import code_fingerprint, describe_difference
@@ -189,7 +189,7 @@ class Campaign:
         self._check_day(day)
         problem = device_problem(self.cfg.device)
         if problem:
-            raise UserError(f"{self.run.root} learns on {self.cfg.device}: {problem.partition(': ')[2]}; or move "
+            raise UserError(f"{self.run.root} learns on {self.cfg.device} but {problem}: {CUDA_INSTALL}, or move "
                             f"it: `mdarqn campaign set-device --run {self.run.root} cpu`")
         with self.locked():
             if stage == "evaluate" and stage_state(self.run, 0, "testset") != "done":

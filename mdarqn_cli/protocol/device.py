@@ -17,9 +17,8 @@ import yaml
 from mdarqn_cli.errors import UserError
 
 #: How to get a torch that has CUDA (the CPU wheels on PyPI's default index have none).
-CUDA_HINT = ("install a CUDA build of torch, e.g. `pip install torch==2.13.0 --index-url "
-             "https://download.pytorch.org/whl/cuXYZ` with the cuXYZ your driver supports (see pytorch.org), "
-             "or use --device cpu")
+CUDA_INSTALL = ("install a CUDA build of torch: `pip install torch==2.13.0 --index-url "
+                "https://download.pytorch.org/whl/cuXYZ` (cuXYZ: a CUDA version your driver supports, see pytorch.org)")
 AGENT_STAGES = ("collect", "augment", "learn", "update_target", "evaluate")
 
 
@@ -30,10 +29,10 @@ def device_problem(device: str) -> str | None:
     import torch
 
     if not torch.cuda.is_available():
-        return f"--device {device}: this torch ({torch.__version__}) has no usable CUDA; {CUDA_HINT}"
+        return f"this torch ({torch.__version__}) has no usable CUDA"
     index = device.partition(":")[2]
     if index and (not index.isdigit() or int(index) >= torch.cuda.device_count()):
-        return f"--device {device}: this machine has {torch.cuda.device_count()} CUDA device(s) (cuda:0..)"
+        return f"this machine has {torch.cuda.device_count()} CUDA device(s), cuda:0 upwards"
     return None
 
 
@@ -41,7 +40,7 @@ def check_device(device: str) -> None:
     """Refuse a device this machine cannot run, in one line that says what to do."""
     problem = device_problem(device)
     if problem:
-        raise UserError(problem)
+        raise UserError(f"--device {device}: {problem}; {CUDA_INSTALL}, or use --device cpu")
 
 
 def set_device(campaign: Any, device: str, *, discard: bool = False) -> dict[str, Any]:

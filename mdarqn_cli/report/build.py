@@ -19,6 +19,7 @@ from mdarqn_cli.errors import UserError
 from mdarqn_cli.report import figures
 from mdarqn_cli.report.page import Figure, Section, write_page
 from mdarqn_cli.report.rundata import STAGES, RunData, is_campaign, read_run, sweep_member_dirs
+from mdarqn_cli.report.summary import campaign_summary, reference_accuracies, summary_table
 from mdarqn_cli.report.tables import (
     Table,
     collection_table,
@@ -114,7 +115,9 @@ def decision_panels(run: RunData, out: Path) -> tuple[list[Figure], int | None]:
 
 
 def campaign_sections(run: RunData, out: Path) -> list[Section]:
-    secs = [Section("Progress", [progress_table(run)])]
+    summary = campaign_summary(run)
+    secs = [Section("Summary: this campaign beside the baselines and the paper", [summary_table(summary)]),
+            Section("Progress", [progress_table(run)])]
     coll = Section("Collection (paper V-D): simulation beside the real robot", [collection_table(run)])
     if figures.collection_figure(run, out / "collection.png"):
         coll.blocks.insert(0, Figure("collection.png", "Handshake success ratio per day (simulation vs the "
@@ -128,9 +131,10 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
         learn.blocks.insert(0, "No learn stage done yet.")
     secs.append(learn)
     ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run)])
-    if figures.evaluation_figure(run, out / "evaluation.png"):
+    if figures.evaluation_figure(run, out / "evaluation.png", reference_accuracies(summary)):
         ev.blocks.insert(0, Figure("evaluation.png", "Accuracy, TPR and FPR of the greedy fused action on "
-                                   "the test set, and the live handshake ratio, per evaluated day."))
+                                   "the test set, and the live handshake ratio, per evaluated day; grey "
+                                   "lines: the accuracy of the baselines, the ceiling and the paper."))
     else:
         ev.blocks.insert(0, "No evaluate stage done yet.")
     secs.append(ev)
@@ -142,7 +146,8 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                 if run.model != "mdqn" and run.attention else
                 "each panel: first frame | last frame | last frame (this network has no attention map)")
         dec.blocks += [f"Successful decisions first, then unsuccessful ones; {heat}. W/L/H/S below each "
-                       f"panel are the fused Q-values of wait, look, wave and handshake.", panels]
+                       f"panel are the fused Q-values of W wait, L look, H wave and S handshake (the paper's "
+                       f"letters).", panels]
     else:
         dec.blocks.append("No decision panels yet (no evaluated day with overlays).")
     secs.append(dec)

@@ -14,7 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from mdarqn_cli.constants import ACTIONS  # noqa: E402
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS  # noqa: E402
 from mdarqn_cli.report.paper import TABLE1_METRICS, real_robot_day  # noqa: E402
 from mdarqn_cli.report.rundata import RunData  # noqa: E402
 from mdarqn_cli.report.tables import METRIC_NAMES, Variant, last_metrics, mean_std, paper_values  # noqa: E402
@@ -66,7 +66,7 @@ def collection_figure(run: RunData, path: Path) -> Path | None:
         for d in run.days:
             acts = (d.collect or {}).get("actions")
             shares.append(acts[k] / sum(acts) if acts and sum(acts) else 0.0)
-        b.bar(days, shares, bottom=bottoms, color=ACTION_COLOURS[k], label=name, width=0.7)
+        b.bar(days, shares, bottom=bottoms, color=ACTION_COLOURS[k], label=f"{ACTION_LETTERS[k]} {name}", width=0.7)
         bottoms = [u + v for u, v in zip(bottoms, shares, strict=True)]
     x, y = _points(days, explore)
     b.plot(x, y, "D-", color="black", label="exploration rate")
@@ -105,8 +105,9 @@ def learning_figure(run: RunData, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def evaluation_figure(run: RunData, path: Path) -> Path | None:
-    """Accuracy, TPR, FPR (test set, fused) and the live handshake ratio per evaluated day."""
+def evaluation_figure(run: RunData, path: Path, refs: dict[str, float] | None = None) -> Path | None:
+    """Accuracy, TPR, FPR (test set, fused) and the live handshake ratio per evaluated day; `refs`: accuracy
+    reference lines (label -> value: the baselines, the world's ceiling, the paper) drawn across the days."""
     if not any(d.evaluate for d in run.days):
         return None
     days = [d.day for d in run.days]
@@ -124,6 +125,8 @@ def evaluation_figure(run: RunData, path: Path) -> Path | None:
     for label, (ys, style, colour) in series.items():
         x, y = _points(days, ys)
         ax.plot(x, y, style, color=colour, label=label if x else f"{label}: n/a (no case)")
+    for (label, value), style in zip((refs or {}).items(), (":", "-.", "--", (0, (1, 4))), strict=False):
+        ax.axhline(value, linestyle=style, color="#7f7f7f", linewidth=1, label=f"accuracy of {label}")
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("share (0 to 1)")
     ax.set_title("Evaluation per day (greedy fused policy)")

@@ -10,11 +10,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from mdarqn_cli.constants import ACTION_LEGEND
+from mdarqn_cli.constants import ACTION_LETTERS as LETTERS
 from mdarqn_cli.report.paper import PAPER_TABLE1, TABLE1_METRICS, TABLE1_ROWS, real_robot_day
 from mdarqn_cli.report.rundata import DayRecord, RunData
 
 NA = "n/a"
-ACTION_LETTERS = "W/L/Wv/H"
+ACTION_LETTERS = "/".join(LETTERS)  # W/L/H/S, the paper's letters
 
 
 @dataclass
@@ -47,6 +49,11 @@ def fmt(x: float | int | None, digits: int = 3) -> str:
     if isinstance(x, int):
         return str(x)
     return f"{x:.{digits}f}"
+
+
+def fmt_paper(x: float | None) -> str:
+    """A figure the paper prints, with no digits it does not have (0.74, 0.0315), None as n/a."""
+    return NA if x is None else f"{x:g}"
 
 
 def ratio(a: int, b: int) -> float | None:
@@ -93,7 +100,7 @@ def collection_table(run: RunData) -> Table:
         collected.append(rec.day)
     rows.append(["all", str(steps), "/".join(map(str, acts)), f"{succ}/{fail}", fmt(ratio(succ, succ + fail)),
                  fmt(1 - greedy / steps if steps else None), *_robot_cells(collected)])
-    note = ("W/L/Wv/H = steps of wait / look / wave / handshake; HS = handshakes; success ratio = successful "
+    note = (f"{ACTION_LETTERS} = steps of each action: {ACTION_LEGEND}; HS = handshakes; success ratio = successful "
             "/ (successful + failed); exploration rate = share of non-greedy (epsilon) steps. Real robot = "
             "the same day of the paper's 14-day campaign (the authors' released histories); the row `all` "
             "sums, on both sides, the days this campaign has collected.")
@@ -276,11 +283,12 @@ def table1(members: list[RunData]) -> Table:
         days = sorted({g["day"] for g in got})
         row = [v.label, str(len(got)), str(days[0]) if len(days) == 1 else f"{days[0]}-{days[-1]}"]
         for k in TABLE1_METRICS:
-            row += [fmt_mean_std([g[k] for g in got], len(got)), fmt(paper.get(k), 2)]
+            row += [fmt_mean_std([g[k] for g in got], len(got)), fmt_paper(paper.get(k))]
         rows.append(row)
     note = ("Each member's last evaluated day; mean ± sample standard deviation (n - 1) over seeds, "
-            "n = members with an evaluated day. Paper: the values reported in Qureshi et al. (ICRA 2017) "
-            "section VI; n/a where not carried.")
+            "n = members with an evaluated day. Paper: Table I of Qureshi et al. (ICRA 2017) section VI "
+            "(percent there, shares here), at the paper's setting (both streams, attention, penalty 0.1); "
+            "n/a where the paper reports none (MDARQN's handshake ratio) or the row differs from its setting.")
     return Table("Table I: our campaigns vs the paper", cols, rows, note)
 
 

@@ -169,8 +169,9 @@ def _join(head_name: str | None, head: list[tuple[str, str]], grid: list[tuple[s
 
 
 def load_spec(path: str | Path, out: str | Path | None = None) -> SweepSpec:
-    """Read (a path, or a built-in sweep's name: `table1`), expand and validate a spec; every member's config is resolved now, so a bad override is
-    reported (one line per problem, naming the member) before any campaign starts."""
+    """Read (a path, or a built-in sweep's name: `table1`), expand and validate a spec; every member's config
+    is resolved now, so a bad override is reported (one line per problem, naming the member) before any
+    campaign starts."""
     path = find_config(path, "sweep")
     try:
         raw = yaml.safe_load(path.read_text())

@@ -1,0 +1,131 @@
+"""Where a campaign stands (DESIGN.md section 6): its last evaluated day beside the baselines on the same
+test set (best constant action, always-wait), the world's visible-state ceiling and the paper's Table I row.
+
+    s = campaign_summary(read_run(path))
+    summary_line(s)   # `mdarqn campaign status`, `mdarqn demo`
+    summary_table(s)  # the first table of the campaign's report page
+
+Nothing is made up: a ceiling the test set stage did not measure reads "not measured", a figure of zero
+cases reads n/a.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS
+from mdarqn_cli.evaluation.baselines import test_set_baselines
+from mdarqn_cli.report.paper import PAPER_TABLE1
+from mdarqn_cli.report.rundata import RunData
+from mdarqn_cli.report.tables import Table, base_label, fmt, fmt_paper, last_metrics
+
+NOT_MEASURED = "not measured"
+METRICS = ("accuracy", "tpr", "fpr", "handshake_ratio")
+PAPER_PENALTY = 0.1
+
+
+def _letter(action: str) -> str:
+    return f"{ACTION_LETTERS[ACTIONS.index(action)]} {action}"
+
+
+def paper_setting_differences(run: RunData) -> list[str]:
+    """How a campaign departs from the setting of the paper's Table I (both streams, attention, penalty 0.1)."""
+    out = []
+    if run.model == "mdarqn" and not run.attention:
+        out.append("no attention")
+    if sorted(run.streams) != ["depth", "gray"]:
+        out.append(f"{'+'.join(run.streams)} only")
+    if run.failure_penalty is not None and abs(run.failure_penalty - PAPER_PENALTY) > 1e-12:
+        out.append(f"penalty {run.failure_penalty:g}")
+    return out
+
+
+def _ceiling(run: RunData) -> dict[str, float] | None:
+    try:
+        done = json.loads((run.root / "testset" / "DONE.json").read_text())
+    except (OSError, ValueError):
+        return None
+    c = (done.get("metrics") or {}).get("ceiling")
+    return c if isinstance(c, dict) else None
+
+
+def campaign_summary(run: RunData) -> dict[str, Any]:
+    """The campaign's headline figures and their reference points, as one plain mapping."""
+    base = test_set_baselines(run.root / "testset" / "testset.mcap")
+    model = base_label(run)
+    return {"ours": last_metrics(run), "baselines": base, "ceiling": _ceiling(run),
+            "paper": {"model": model, **PAPER_TABLE1.get(model, dict.fromkeys(METRICS)),
+                      "differs": paper_setting_differences(run)}}
+
+
+def _four(m: dict[str, Any] | None, fmt_one=fmt) -> str:
+    if m is None:
+        return NOT_MEASURED
+    return (f"accuracy {fmt_one(m.get('accuracy'))}, TPR {fmt_one(m.get('tpr'))}, FPR {fmt_one(m.get('fpr'))}"
+            + (f", hs ratio {fmt_one(m.get('handshake_ratio'))}" if "handshake_ratio" in m else ""))
+
+
+def summary_line(s: dict[str, Any]) -> str:
+    """One line: ours | best constant | always-wait | ceiling | paper."""
+    ours = s["ours"]
+    parts = [f"day {ours['day']}: {_four(ours)}" if ours else "no evaluated day yet"]
+    b = s["baselines"]
+    if b is None:
+        parts.append("baselines: no test set yet")
+    else:
+        best = b["best_constant"]
+        parts += [f"best constant ({_letter(best['action'])}) accuracy {fmt(best['accuracy'])}",
+                  f"always-wait accuracy {fmt(b['always_wait']['accuracy'])}"]
+    c = s["ceiling"]
+    parts.append(f"ceiling accuracy {fmt(c.get('accuracy'))}" if c else f"ceiling {NOT_MEASURED}")
+    p = s["paper"]
+    differs = f" (paper setting; this campaign: {', '.join(p['differs'])})" if p["differs"] else ""
+    parts.append(f"paper {p['model']}: {_four(p, fmt_paper)}{differs}")
+    return " | ".join(parts)
+
+
+def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
+    """Accuracy lines for the evaluation figure: the baselines, the ceiling and the paper, where known."""
+    out: dict[str, float] = {}
+    b, c, p = s["baselines"], s["ceiling"], s["paper"]
+    if b is not None:
+        out[f"best constant ({_letter(b['best_constant']['action'])})"] = b["best_constant"]["accuracy"]
+        out["always wait (W)"] = b["always_wait"]["accuracy"]
+    if c and c.get("accuracy") is not None:
+        out["the visible-state ceiling"] = float(c["accuracy"])
+    if p.get("accuracy") is not None:
+        out[f"the paper ({p['model']})"] = p["accuracy"]
+    return out
+
+
+def summary_table(s: dict[str, Any]) -> Table:
+    """The report page's opening table: one row per policy, Table I's four figures each."""
+    cols = ["Policy", "Accuracy", "TPR", "FPR", "Handshake ratio"]
+    ours = s["ours"]
+    rows = [[f"This campaign, day {ours['day']}" if ours else "This campaign",
+             *([fmt(ours.get(k)) for k in METRICS] if ours else ["no evaluated day yet"] * 4)]]
+    b = s["baselines"]
+    if b is None:
+        rows += [["Best constant action", *["no test set yet"] * 4], ["Always wait (W)", *["no test set yet"] * 4]]
+    else:
+        best, wait = b["best_constant"], b["always_wait"]
+        rows += [[f"Best constant action ({_letter(best['action'])})",
+                  *[fmt(best[k]) for k in METRICS[:3]], NOT_MEASURED],
+                 ["Always wait (W)", *[fmt(wait[k]) for k in METRICS[:3]], NOT_MEASURED]]
+    c = s["ceiling"]
+    rows.append(["Visible-state ceiling of the world",
+                 *([fmt(c.get(k)) for k in METRICS[:3]] if c else [NOT_MEASURED] * 3), NOT_MEASURED])
+    p = s["paper"]
+    label = f"Paper, Table I: {p['model']}" + (f" (its setting; this campaign: {', '.join(p['differs'])})"
+                                               if p["differs"] else "")
+    rows.append([label, *[fmt_paper(p.get(k)) for k in METRICS]])
+    steps = f" ({b['steps']} test steps)" if b else ""
+    note = ("On this campaign's held-out test set" + steps + ", with the oracle's labels: accuracy = share of "
+            "steps whose greedy fused action is acceptable; TPR / FPR = handshake chosen on steps where it is / "
+            "is not acceptable; handshake ratio = successful / attempted handshakes acting live. A constant "
+            "action is judged on the same labels (its TPR and FPR are 1 for S, 0 otherwise); the ceiling is "
+            "the world's visible-state ceiling as the test set stage measured it (DESIGN.md section 5). "
+            "Actions: W wait, L look, H wave, S handshake (the paper's letters). Paper: Qureshi et al. (ICRA "
+            "2017) section VI, percent there, shares here.")
+    return Table("Summary: where this campaign stands", cols, rows, note)
