@@ -165,7 +165,7 @@ def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     write_collect(root, 2, 30, [5, 5, 10, 10], 6, 2, 0.6)
     t = collection_table(read_run(root))
     d1 = t.row("1")
-    assert d1["Steps"] == "10" and d1["W/L/Wv/H"] == "1/2/3/4"
+    assert d1["Steps"] == "10" and d1["W/L/H/S"] == "1/2/3/4"
     assert d1["HS success/failure"] == "1/3"
     assert d1["HS success ratio"] == "0.250"  # 1 / (1 + 3)
     assert d1["Exploration rate"] == "0.800"  # 1 - 0.2
@@ -174,7 +174,7 @@ def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     assert t.row("2")["HS success ratio"] == "0.750"  # 6 / 8
     assert t.row("3")["Steps"] == "pending" and t.row("3")["Robot steps"] == "620"
     tot = t.row("all")
-    assert tot["Steps"] == "40" and tot["W/L/Wv/H"] == "6/7/13/14"
+    assert tot["Steps"] == "40" and tot["W/L/H/S"] == "6/7/13/14"
     assert tot["HS success ratio"] == "0.583"  # 7 / 12
     assert tot["Exploration rate"] == "0.500"  # 1 - (0.2 * 10 + 0.6 * 30) / 40
     assert tot["Robot steps"] == str(2009 + 2009)  # the days collected here: 1 and 2
