@@ -19,8 +19,13 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILTIN = ROOT / "mdarqn_cli" / "experiments"
 
 
+def pythonpath() -> str:
+    """This checkout first, then whatever the caller put on the path (another typer, say)."""
+    return os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+
+
 def mdarqn(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    e = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT), **(env or {})}
+    e = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": pythonpath(), **(env or {})}
     e.pop("MDARQN_RUN", None)
     return subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, cwd=cwd,
                           env=e, timeout=600)
@@ -83,7 +88,8 @@ def test_status_prints_the_summary_with_baselines_from_the_test_set(demo, tmp_pa
     here, run, _ = demo
     from mdarqn_cli.data.logs import InteractionLogReader
 
-    labels = [set(rec["oracle"]["acceptable"]) for rec in InteractionLogReader(run / "testset" / "testset.mcap").records()]
+    records = InteractionLogReader(run / "testset" / "testset.mcap").records()
+    labels = [set(rec["oracle"]["acceptable"]) for rec in records]
     wait_acc = sum(0 in s for s in labels) / len(labels)
     best = max(sum(a in s for s in labels) / len(labels) for a in range(4))
     metrics = json.loads((run / "day_01" / "evaluate" / "metrics.json").read_text())["test"]["fused"]
@@ -91,8 +97,8 @@ def test_status_prints_the_summary_with_baselines_from_the_test_set(demo, tmp_pa
     assert r.returncode == 0, r.stderr
     (line,) = [x for x in r.stdout.splitlines() if x.startswith("summary: ")]
     assert f"day 1: accuracy {metrics['accuracy']:.3f}" in line
-    assert f"always-wait accuracy {wait_acc:.3f}" in line and re.search(rf"best constant \(\w \w+\) accuracy {best:.3f}",
-                                                                        line)
+    assert f"always-wait accuracy {wait_acc:.3f}" in line
+    assert re.search(rf"best constant \(\w \w+\) accuracy {best:.3f}", line), line
     assert "ceiling not measured" in line and "paper MDARQN(Aug): accuracy 0.952, TPR 0.905, FPR 0.0315" in line
     # where the test set stage measured the world's ceiling, it is read, not made up
     copy = tmp_path / "copy"

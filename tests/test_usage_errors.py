@@ -12,8 +12,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pythonpath() -> str:
+    """This checkout first, then whatever the caller put on the path (another typer, say)."""
+    return os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+
+
 def mdarqn(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": pythonpath()}
     return subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=120)
 

@@ -6,6 +6,8 @@ raise different classes with the same interface, an `exit_code` and a `format_me
 
 from __future__ import annotations
 
+import difflib
+import re
 import sys
 from typing import NoReturn
 
@@ -32,10 +34,19 @@ def _is_no_args_help(e: BaseException) -> bool:
         ctx is not None and hasattr(ctx, "get_help") and e.format_message() == ctx.get_help())
 
 
+def _suggest_command(msg: str, ctx) -> str:
+    """click before 8.2 names no close command for a misspelled one: add it (`Did you mean 'new'?`)."""
+    m = re.match(r"No such command '([^']+)'", msg)
+    if m is None or "mean" in msg.lower() or not hasattr(getattr(ctx, "command", None), "list_commands"):
+        return msg
+    close = difflib.get_close_matches(m.group(1), ctx.command.list_commands(ctx), n=1)
+    return f"{msg} Did you mean '{close[0]}'?" if close else msg
+
+
 def one_line(e: BaseException) -> str:
     """`error: <click's message, did-you-mean included> (see `<command> --help`)` on one line."""
-    msg = " ".join(str(e.format_message()).split())
     ctx = getattr(e, "ctx", None)
+    msg = _suggest_command(" ".join(str(e.format_message()).split()), ctx)
     path = getattr(ctx, "command_path", None)
     return f"error: {msg}" + (f" (see `{path} --help`)" if path else "")
 
