@@ -71,6 +71,10 @@ def test_demo_runs_from_any_folder_under_dot_runs(demo):
     assert (run / "day_01" / "evaluate" / "DONE.json").is_file() and (run / "report" / "index.html").is_file()
     for row in ("Best constant action (", "Always wait (W)", "Visible-state ceiling", "Paper, Table I: MDARQN(Aug)"):
         assert row in r.stdout, r.stdout
+    page = (run / "report" / "index.md").read_text()
+    assert [x for x in page.splitlines() if x.startswith("## ")][0] == "## Summary"  # the page opens with it
+    assert "| Visible-state ceiling of the world | not measured | not measured | not measured |" in page
+    assert "W/L/H/S" in page and "W/L/Wv/H" not in page
 
 
 def test_progress_lines_in_a_log(demo):

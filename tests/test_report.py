@@ -396,3 +396,14 @@ def test_report_of_a_real_smoke_campaign(tmp_path):
     for ref in referenced_files(html):
         assert (page.parent / ref).is_file(), ref
     assert len(re.findall(r'src="attention/', html)) == len(metrics["overlays"])
+
+
+def test_table1_paper_columns_carry_the_whole_of_table1(tmp_path):
+    """Issue 11 item 7 / issue 14: the paper's Table I (section VI, percent there, shares here) in every cell
+    it reports; only MDARQN's handshake ratio, which the paper does not give, is n/a."""
+    t = table1([read_run(d) for d in sorted(make_sweep(tmp_path).iterdir()) if d.is_dir()])
+    paper = {r: {k: t.row(r)[f"{k} (paper)"] for k in ("Accuracy", "TPR", "FPR", "Handshake ratio")}
+             for r in ("MDARQN(Aug)", "MDARQN", "MDQN")}
+    assert paper["MDARQN(Aug)"] == {"Accuracy": "0.952", "TPR": "0.905", "FPR": "0.0315", "Handshake ratio": "0.74"}
+    assert paper["MDARQN"] == {"Accuracy": "0.913", "TPR": "0.827", "FPR": "0.0577", "Handshake ratio": "n/a"}
+    assert paper["MDQN"] == {"Accuracy": "0.953", "TPR": "0.907", "FPR": "0.0309", "Handshake ratio": "0.48"}

@@ -116,7 +116,7 @@ def decision_panels(run: RunData, out: Path) -> tuple[list[Figure], int | None]:
 
 def campaign_sections(run: RunData, out: Path) -> list[Section]:
     summary = campaign_summary(run)
-    secs = [Section("Summary: this campaign beside the baselines and the paper", [summary_table(summary)]),
+    secs = [Section("Summary", [summary_table(summary)]),
             Section("Progress", [progress_table(run)])]
     coll = Section("Collection (paper V-D): simulation beside the real robot", [collection_table(run)])
     if figures.collection_figure(run, out / "collection.png"):

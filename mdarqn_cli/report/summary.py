@@ -128,4 +128,5 @@ def summary_table(s: dict[str, Any]) -> Table:
             "the world's visible-state ceiling as the test set stage measured it (DESIGN.md section 5). "
             "Actions: W wait, L look, H wave, S handshake (the paper's letters). Paper: Qureshi et al. (ICRA "
             "2017) section VI, percent there, shares here.")
-    return Table("Summary: where this campaign stands", cols, rows, note)
+    return Table("Where this campaign stands: its last evaluated day beside the baselines and the paper", cols,
+                 rows, note)
