@@ -335,21 +335,26 @@ def builtin_names(kind: Literal["config", "sweep"] = "config") -> list[str]:
 
 def find_config(name: str | Path, kind: Literal["config", "sweep"] = "config") -> Path:
     """A config (or sweep spec) file: `name` as a path when that file exists, else the built-in of that
-    name (`paper`, `quick`, `ablations/mdqn`; sweeps: `table1`), so the defaults work from any folder."""
+    name (`paper`, `quick`, `ablations/mdqn`; sweeps: `table1`), so the defaults work from any folder. The
+    repository's spelling `experiments/paper.yaml` names the same built-in file from anywhere."""
     p = Path(name)
     if p.is_file():
         return p
-    stem = str(name)[:-5] if str(name).endswith(".yaml") else str(name)
-    builtin = (BUILTIN_DIR / "sweeps" if kind == "sweep" else BUILTIN_DIR) / f"{stem}.yaml"
     what = "sweep spec" if kind == "sweep" else "config file"
-    if p.is_absolute() or ".." in p.parts:
+    if p.is_absolute() or ".." in p.parts or not p.parts:
         raise ConfigError([f"{name}: no such {what}"])
+    rel = Path(*p.parts[1:]) if p.parts[0] == "experiments" and len(p.parts) > 1 else None
+    stem = str(rel if rel is not None else p).removesuffix(".yaml")
+    builtin = (BUILTIN_DIR if rel is not None or kind == "config" else BUILTIN_DIR / "sweeps") / f"{stem}.yaml"
     if builtin.is_file():
         return builtin
     names = builtin_names(kind)
-    close = difflib.get_close_matches(stem, names, n=1)
+    close = difflib.get_close_matches(stem.removeprefix("sweeps/"), names, n=1)
     hint = f"did you mean {close[0]!r}? " if close else ""
-    raise ConfigError([f"{name}: no such {what} nor built-in {kind} ({hint}built-in: {', '.join(names)})"])
+    top = [n for n in names if "/" not in n]
+    sub = [n.split("/", 1)[1] for n in names if "/" in n]
+    listing = ", ".join(top) + (f"; ablations/: {', '.join(sub)}" if sub else "")
+    raise ConfigError([f"{name}: no such {what} nor built-in {kind} ({hint}built-in: {listing})"])
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:

@@ -53,6 +53,8 @@ def test_builtin_experiments_by_name_from_any_folder(tmp_path):
     by_name = mdarqn("campaign", "new", "x", "--config", "paper", "--dry-run", cwd=tmp_path)
     by_path = mdarqn("campaign", "new", "x", "--config", str(BUILTIN / "paper.yaml"), "--dry-run", cwd=ROOT)
     assert by_name.returncode == 0 and by_name.stdout == by_path.stdout
+    repo_spelling = mdarqn("campaign", "new", "x", "--config", "experiments/paper.yaml", "--dry-run", cwd=tmp_path)
+    assert repo_spelling.stdout == by_path.stdout  # the README's old spelling, from a folder without experiments/
     quick = yaml.safe_load(mdarqn("campaign", "new", "x", "--config", "quick", "--dry-run", cwd=tmp_path).stdout)
     assert quick["collect"]["steps_per_day"] == [30]  # quick.yaml's own key, over its base paper.yaml
     mdqn = yaml.safe_load(mdarqn("campaign", "new", "x", "-c", "ablations/mdqn", "--dry-run", cwd=tmp_path).stdout)
