@@ -187,8 +187,8 @@ class Campaign:
     def run_stage(self, stage: str, day: int) -> tuple[bool, dict[str, Any]]:
         """Run one stage of one day (and the test set first when evaluate needs it)."""
         self._check_day(day)
-        problem = device_problem(self.cfg.device)
-        if problem:
+        problem = device_problem(self.cfg.device) if stage_state(self.run, day, stage) != "done" else None
+        if problem:  # checked before the stage builds a network on a device this machine lacks
             raise UserError(f"{self.run.root} learns on {self.cfg.device} but {problem}: {CUDA_INSTALL}, or move "
                             f"it: `mdarqn campaign set-device --run {self.run.root} cpu`")
         with self.locked():
