@@ -63,4 +63,3 @@ def handle(e: BaseException) -> NoReturn:
         sys.exit(0)
     typer.echo(one_line(e), err=True)
     sys.exit(2)
-    sys.exit(2 if e.exit_code in (0, 1, 2) else e.exit_code)
