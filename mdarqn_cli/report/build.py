@@ -17,9 +17,10 @@ from typing import Any
 from mdarqn_cli.constants import ACTIONS
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.rundir import STAGES, RunDir
-from mdarqn_cli.report import figures
+from mdarqn_cli.report import figures, learning
 from mdarqn_cli.report.page import Figure, Section, write_page
 from mdarqn_cli.report.rundata import RunData, read_run, sweep_member_dirs
+from mdarqn_cli.report.summary import campaign_summary, reference_accuracies, summary_table
 from mdarqn_cli.report.tables import (
     Table,
     collection_table,
@@ -115,7 +116,9 @@ def decision_panels(run: RunData, out: Path) -> tuple[list[Figure], int | None]:
 
 
 def campaign_sections(run: RunData, out: Path) -> list[Section]:
-    secs = [Section("Progress", [progress_table(run)])]
+    summary = campaign_summary(run)
+    secs = [Section("Summary", [summary_table(summary)]),
+            Section("Progress", [progress_table(run)])]
     coll = Section("Collection (paper V-D): simulation beside the real robot", [collection_table(run)])
     if figures.collection_figure(run, out / "collection.png"):
         coll.blocks.insert(0, Figure("collection.png", "Handshake success ratio per day (simulation vs the "
@@ -127,11 +130,19 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                                       "(markers) and every update (thin line)."))
     else:
         learn.blocks.insert(0, "No learn stage done yet.")
+    signs = learning.signs_table(run)
+    if signs.rows:
+        learn.blocks.append(signs)
+        if learning.signs_figure(run, out / "learning_signs.png"):
+            learn.blocks.append(Figure("learning_signs.png", "Signs of learning per day: Q spread across states "
+                                       "over the spread across actions (a blind network is below 0.1), attention "
+                                       "entropy against uniform, and each layer's update/weight ratio."))
     secs.append(learn)
     ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run)])
-    if figures.evaluation_figure(run, out / "evaluation.png"):
+    if figures.evaluation_figure(run, out / "evaluation.png", reference_accuracies(summary)):
         ev.blocks.insert(0, Figure("evaluation.png", "Accuracy, TPR and FPR of the greedy fused action on "
-                                   "the test set, and the live handshake ratio, per evaluated day."))
+                                   "the test set, and the live handshake ratio, per evaluated day; grey "
+                                   "lines: the accuracy of the baselines, the ceiling and the paper."))
     else:
         ev.blocks.insert(0, "No evaluate stage done yet.")
     secs.append(ev)
@@ -143,7 +154,8 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                 if run.model != "mdqn" and run.attention else
                 "each panel: first frame | last frame | last frame (this network has no attention map)")
         dec.blocks += [f"Successful decisions first, then unsuccessful ones; {heat}. W/L/H/S below each "
-                       f"panel are the fused Q-values of wait, look, wave and handshake.", panels]
+                       f"panel are the fused Q-values of W wait, L look, H wave and S handshake (the paper's "
+                       f"letters).", panels]
     else:
         dec.blocks.append("No decision panels yet (no evaluated day with overlays).")
     secs.append(dec)

@@ -67,9 +67,10 @@ def signs_table(run) -> Table:  # noqa: ANN001 (report.rundata.RunData)
             verdict = "blind (constant Q)" if s["blind"] else "states differ"
             if share and max(share) > 0.95:
                 verdict += f"; one action ({LETTERS[int(np.argmax(share))]})"
+            median_ratio = float(np.median(list(ratios.values()))) if ratios else None
             rows.append([str(rec.day), m, fmt(s["q_state_spread"], 5), fmt(s["q_action_spread"], 5),
-                         fmt(s["attention_entropy"], 3), fmt(float(np.median(list(ratios.values()))) if ratios else None, 8),
-                         ", ".join(frozen) or "none", share_text, verdict])
+                         fmt(s["attention_entropy"], 3), fmt(median_ratio, 8), ", ".join(frozen) or "none",
+                         share_text, verdict])
     note = ("Q spread: standard deviation of step-8 Q across the minibatch's states (averaged over actions) and "
             "across the 4 actions (averaged over states), day medians. Attention entropy in nats: uniform is "
             f"ln 49 = {UNIFORM_ENTROPY:.2f}. dw/w: ||update|| / ||weights|| per layer; frozen: below 1e-6. Test "
