@@ -23,7 +23,6 @@ with other jobs running, where a spinning second OpenMP thread fights the softwa
 
 from __future__ import annotations
 
-import json
 import os
 from collections import Counter, deque
 from collections.abc import Iterator
@@ -36,6 +35,7 @@ import numpy as np
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.errors import StageFailed
 from mdarqn_cli.protocol.atomic import write_json
+from mdarqn_cli.protocol.checkpoint import collect_resume_point
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
 from mdarqn_cli.seeding import int_seed_for, rng_for
@@ -76,7 +76,7 @@ def run(ctx) -> dict[str, Any]:
     metadata = {"campaign": ctx.run.root.name, "day": str(day), "stage": NAME, "env": cfg.env.kind,
                 "seed": str(cfg.seed)}
     ckpt_path, log_path = work / CHECKPOINT, work / LOG
-    done_eps = json.loads(ckpt_path.read_text())["episodes"] if ckpt_path.exists() else 0
+    done_eps = collect_resume_point(ctx, ckpt_path, log_path, [stop for _, stop in eps_ranges])
     if done_eps:
         writer = InteractionLogWriter.resume(log_path, eps_ranges[done_eps - 1][1], metadata)
     else:

@@ -28,6 +28,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.errors import DataError
+from mdarqn_cli.protocol.checkpoint import safetensors_checkpoint
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
 from mdarqn_cli.seeding import rng_for
@@ -260,7 +261,7 @@ def run(ctx) -> dict[str, Any]:
     total = lc.passes * per_pass
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
     cache = TargetCache(len(memory), streams)
-    if ckpt.exists():
+    if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
         updates, rows, rng, metrics_len = _restore(ckpt, agent, cache)
         with open(metrics_path, "r+b") as f:
             f.truncate(metrics_len)
