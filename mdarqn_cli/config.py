@@ -322,9 +322,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from disk, or a ConfigError naming the file."""
+def read_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A YAML mapping from disk (its `base:` files merged under it), or a ConfigError naming the file;
+    a `base:` chain that comes back to a file already in it is refused, naming the files."""
     p = Path(path)
+    here = p.resolve()
+    if here in _chain:
+        loop = [*_chain[_chain.index(here):], here]
+        raise ConfigError([f"{_chain[-1]}: base: cycle {' -> '.join(str(f) for f in loop)}"])
     if not p.is_file():
         raise ConfigError([f"{p}: no such config file"])
     try:
@@ -337,7 +342,9 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
         raise ConfigError([f"{p}: expected a mapping at the top level"])
     base = data.pop("base", None)
     if base is not None:
-        merged = read_yaml(p.parent / base)
+        if not isinstance(base, str):
+            raise ConfigError([f"{p}: base: expected a file name, got {base!r}"])
+        merged = read_yaml(p.parent / base, (*_chain, here))
         _deep_update(merged, data)
         data = merged
     return data

@@ -12,7 +12,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import typer  # noqa: E402
 
 from mdarqn_cli import __version__  # noqa: E402
-from mdarqn_cli.errors import StageFailed, UserError  # noqa: E402
+from mdarqn_cli.errors import StageFailed, UserError, fault_line  # noqa: E402
 
 app = typer.Typer(
     name="mdarqn",
@@ -65,6 +65,12 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(1)
     except typer.Exit as e:
         sys.exit(e.exit_code)
+    except OSError as e:  # a full disk or a refused write outside a stage (the journal, the lock)
+        line = fault_line(e)
+        if line is None:
+            raise
+        typer.echo(f"error: {line}", err=True)
+        sys.exit(1)
     except KeyboardInterrupt:
         typer.echo("interrupted: rerun the same command to resume from the last checkpoint", err=True)
         sys.exit(130)

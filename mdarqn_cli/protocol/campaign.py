@@ -6,6 +6,7 @@ checkpoint when partial, and started when pending.
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 import subprocess
 import time
@@ -19,8 +20,8 @@ import yaml
 
 from mdarqn_cli import __version__
 from mdarqn_cli.config import CampaignConfig, ConfigError, from_dict
-from mdarqn_cli.errors import UserError
-from mdarqn_cli.protocol.atomic import write_text
+from mdarqn_cli.errors import UserError, WriteRefused, fault_line
+from mdarqn_cli.protocol.atomic import canonical_json, write_text
 from mdarqn_cli.protocol.engine import read_done, run_stage, stage_state
 from mdarqn_cli.protocol.events import append_event, read_events
 from mdarqn_cli.protocol.fingerprint import code_fingerprint, describe_difference
@@ -53,6 +54,66 @@ def _git_commit() -> str | None:
         return None
 
 
+def config_fingerprint(cfg: CampaignConfig | dict[str, Any]) -> str:
+    """sha256 of the canonical JSON of a resolved config: frozen at `campaign new`, checked on open."""
+    data = cfg if isinstance(cfg, dict) else cfg.to_dict()
+    return hashlib.sha256(canonical_json(data).encode()).hexdigest()
+
+
+def _check_not_edited(run: RunDir, frozen: Any) -> None:
+    """Refuse a campaign.yaml whose config was edited by hand after it was frozen, naming the keys (found
+    against the config the journal recorded at creation)."""
+    if not isinstance(frozen, dict) or "config_fingerprint" not in frozen:
+        return  # frozen before config fingerprints were recorded
+    config = frozen.get("config")
+    if isinstance(config, dict) and config_fingerprint(config) == frozen["config_fingerprint"]:
+        return
+    created = next((e for e in read_events(run.root) if e.get("event") == "campaign_created"), None)
+    changes = (describe_difference(created["config"], config) if created and isinstance(config, dict)
+               and isinstance(created.get("config"), dict) else [])
+    what = "; ".join(changes[:3]) or "the config no longer matches its frozen fingerprint"
+    raise UserError(f"{run.campaign_file}: edited after it was frozen ({what}); a campaign's config cannot "
+                    f"change: start a new campaign (or `mdarqn campaign fork`) with the new value")
+
+
+def _make_run_dir(root: Path) -> Path | None:
+    """Create the run directory; return the topmost directory created (to remove on failure), or None."""
+    top = None
+    for d in (root, *root.parents):
+        if d.exists():
+            break
+        top = d
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        if top is not None and top.exists():
+            shutil.rmtree(top, ignore_errors=True)
+        blocker = next((d for d in root.parents if d.exists() and not d.is_dir()), None)
+        why = f"{blocker} is a file, not a directory" if blocker else (e.strerror or str(e))
+        raise UserError(f"{root}: cannot create the run directory ({why})") from None
+    return top
+
+
+def _check_logs(logs: list[str]) -> None:
+    """Every recorded log exists and is an interaction log with steps (checked at `campaign new`)."""
+    from mdarqn_cli.data.logs import InteractionLogReader
+
+    for log in logs:
+        p = Path(log)
+        if not p.is_file():
+            raise UserError(f"{log}: no such interaction log (--logs / env.logs)")
+        try:
+            with InteractionLogReader(p) as reader:
+                n = len(reader)
+        except UserError as e:
+            why = str(e).splitlines()[0].removeprefix(f"{p}: ").removeprefix(f"{log}: ")
+            raise UserError(f"{log}: not an interaction log ({why})") from None
+        except Exception as e:  # noqa: BLE001 - any reader failure means the file is not one
+            raise UserError(f"{log}: not an interaction log ({type(e).__name__}: {e})") from None
+        if n == 0:
+            raise UserError(f"{log}: an interaction log with no steps")
+
+
 @dataclass
 class Campaign:
     """An open campaign: its run directory and frozen config."""
@@ -72,20 +133,50 @@ class Campaign:
         if run.exists():
             raise UserError(f"{run.root}: a campaign already exists here; resume it with "
                             f"`mdarqn campaign resume --run {path}` or choose another name")
-        if run.root.exists() and any(run.root.iterdir()):
+        if run.root.exists() and not run.root.is_dir():
+            raise UserError(f"{run.root}: exists and is not a directory")
+        if run.root.is_dir() and any(p.name != "lock" for p in run.root.iterdir()):
             raise UserError(f"{run.root}: directory exists and is not empty")
+        if cfg.env.kind == "recorded":
+            _check_logs(cfg.env.logs)
         if cfg.precision == "auto":  # frozen as what it means on this machine, so a resume elsewhere is honest
             from mdarqn_cli.protocol.stages.common import resolved_precision
 
             cfg.precision = resolved_precision(cfg)
-        run.root.mkdir(parents=True, exist_ok=True)
-        frozen = {"mdarqn_version": __version__, "git_commit": _git_commit(),
-                  "code_fingerprint": code_fingerprint(),
-                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "config": cfg.to_dict()}
-        if fork is not None:
-            frozen["fork"] = fork
-        write_text(run.campaign_file, yaml.safe_dump(frozen, sort_keys=True))
-        append_event(run.root, "campaign_created", config=cfg.to_dict())
+        created = _make_run_dir(run.root)
+        lock = CampaignLock(run.root)
+        try:
+            lock.acquire()  # two `campaign new` on one path: one wins, the other is refused in one line
+        except OSError as e:
+            if created is not None:
+                shutil.rmtree(created, ignore_errors=True)
+            raise UserError(f"{run.root}: cannot write the campaign there ({e.strerror or e})") from None
+        try:
+            if run.exists():
+                raise UserError(f"{run.root}: a campaign already exists here (created just now by another "
+                                f"process); resume it with `mdarqn campaign resume --run {path}`")
+            frozen = {"mdarqn_version": __version__, "git_commit": _git_commit(),
+                      "code_fingerprint": code_fingerprint(), "config_fingerprint": config_fingerprint(cfg),
+                      "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "config": cfg.to_dict()}
+            if fork is not None:
+                frozen["fork"] = fork
+            write_text(run.campaign_file, yaml.safe_dump(frozen, sort_keys=True))
+            append_event(run.root, "campaign_created", config=cfg.to_dict())
+        except BaseException as e:
+            if created is not None and not run.exists():  # leave nothing behind
+                shutil.rmtree(created, ignore_errors=True)
+            elif run.exists() and isinstance(e, OSError):  # frozen, but the journal could not be started
+                run.campaign_file.unlink(missing_ok=True)
+                if created is not None:
+                    shutil.rmtree(created, ignore_errors=True)
+            if isinstance(e, OSError):
+                line = fault_line(e, writing=str(run.campaign_file))
+                if line and e.errno in (28, 122):
+                    raise WriteRefused(line) from e
+                raise UserError(f"{run.root}: cannot write the campaign there ({e.strerror or e})") from None
+            raise
+        finally:
+            lock.release()
         return cls(run=run, cfg=cfg, frozen=frozen)
 
     @classmethod
@@ -98,6 +189,7 @@ class Campaign:
             raise UserError(f"{run.root}: not a campaign directory (no campaign.yaml)")
         try:
             frozen = yaml.safe_load(run.campaign_file.read_text())
+            _check_not_edited(run, frozen)
             cfg = from_dict(frozen["config"])
         except (yaml.YAMLError, KeyError, TypeError) as e:
             raise UserError(f"{run.campaign_file}: unreadable frozen config ({e})") from None
@@ -204,6 +296,8 @@ class Campaign:
 
     def resume(self, until_day: int | None = None) -> list[int]:
         """Run every stage not yet done, day by day, to `until_day` (default: the last day)."""
+        if until_day is not None and not 1 <= until_day <= self.cfg.days:
+            raise UserError(f"--until-day {until_day}: this campaign has days 1..{self.cfg.days}")
         last = until_day or self.cfg.days
         ran = []
         with self.locked():
