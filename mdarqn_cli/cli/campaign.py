@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RichProgress, RunOption
+from mdarqn_cli.cli.verify import verify as verify_command
 from mdarqn_cli.config import Ablation, resolve, to_yaml
 from mdarqn_cli.protocol.campaign import Campaign
 from mdarqn_cli.protocol.rundir import STAGES, find_run
@@ -141,3 +142,6 @@ def fork(
                       Ablation(augment=augment, penalty=penalty))
     typer.echo(f"forked {c.run.root} from {parent} at day {from_day} (days 1..{from_day - 1} shared)\n"
                f"next: mdarqn campaign run --run {c.run.root}")
+
+
+app.command("verify")(verify_command)
