@@ -13,12 +13,14 @@ SMOKE = ROOT / "experiments" / "smoke.yaml"
 NOT_DETERMINISTIC = {"campaign.yaml", "events.jsonl", "lock"}  # wall-clock times, pids by design
 
 
-def mdarqn(*args: str, crash_at: str | None = None, check: bool = True) -> subprocess.CompletedProcess:
+def mdarqn(*args: str, crash_at: str | None = None, check: bool = True,
+           wrap: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    """Run `mdarqn ARGS` (under the command `wrap`, e.g. setpriv, when given) from the repository root."""
     env = {**os.environ, "MUJOCO_GL": "egl"}
     env.pop("MDARQN_CRASH_AT", None)
     if crash_at:
         env["MDARQN_CRASH_AT"] = crash_at
-    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, env=env,
+    r = subprocess.run([*wrap, sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True, env=env,
                        cwd=ROOT, timeout=600)
     if check:
         assert r.returncode == 0, r.stderr[-3000:]
@@ -28,3 +30,10 @@ def mdarqn(*args: str, crash_at: str | None = None, check: bool = True) -> subpr
 def hashes(run: Path) -> dict[str, str]:
     return {p.relative_to(run).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(run.rglob("*")) if p.is_file() and p.name not in NOT_DETERMINISTIC}
+
+
+def events(run: Path) -> list[dict]:
+    """The run's journal, events.jsonl, as dicts."""
+    import json
+
+    return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]

@@ -9,6 +9,7 @@ from typing import Any
 
 from mdarqn_cli.errors import UserError
 from mdarqn_cli.protocol.engine import DONE, damaged_outputs, expected, redo_command
+from mdarqn_cli.protocol.fingerprint import fingerprint
 from mdarqn_cli.protocol.rundir import STAGES
 from mdarqn_cli.protocol.stages import stage_module
 
@@ -56,6 +57,9 @@ def _check(run, cfg, day: int, stage: str) -> StageCheck:
         return check
     check.files = len(done["outputs"])
     check.problems = [(f"{rel}/{f}", why) for f, why in damaged_outputs(sdir, done)]
+    own = fingerprint(stage, day, done.get("format"), done.get("config", {}), done.get("inputs", {}))
+    if own != done.get("fingerprint"):
+        check.problems.append((f"{rel}/{DONE}", "its fingerprint does not match its own config and inputs"))
     try:
         fp, _, inputs = expected(run, cfg, stage_module(stage), day)
         if fp != done.get("fingerprint"):
