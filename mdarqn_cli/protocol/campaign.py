@@ -54,6 +54,10 @@ def _git_commit() -> str | None:
         return None
 
 
+#: What a `campaign new` racing this one may have written already: the locked check below decides then.
+_BEING_CREATED = frozenset({"lock", "campaign.yaml", ".campaign.yaml.tmp", "events.jsonl"})
+
+
 def config_fingerprint(cfg: CampaignConfig | dict[str, Any]) -> str:
     """sha256 of the canonical JSON of a resolved config: frozen at `campaign new`, checked on open."""
     data = cfg if isinstance(cfg, dict) else cfg.to_dict()
@@ -135,7 +139,7 @@ class Campaign:
                             f"`mdarqn campaign resume --run {path}` or choose another name")
         if run.root.exists() and not run.root.is_dir():
             raise UserError(f"{run.root}: exists and is not a directory")
-        if run.root.is_dir() and any(p.name != "lock" for p in run.root.iterdir()):
+        if run.root.is_dir() and any(p.name not in _BEING_CREATED for p in run.root.iterdir()):
             raise UserError(f"{run.root}: directory exists and is not empty")
         if cfg.env.kind == "recorded":
             _check_logs(cfg.env.logs)
