@@ -3,31 +3,65 @@ with artifacts byte-identical to an uninterrupted twin. Real processes, real kil
 
 from __future__ import annotations
 
+import json
 import signal
 from pathlib import Path
 
 import pytest
-from cli import SMOKE, hashes, mdarqn
+from cli import SMOKE, events, hashes, mdarqn
+
+#: smoke with a checkpoint every 2 updates (of 4 per learn day), so that a kill after a checkpoint and a kill
+#: between checkpoints leave different things on disk
+CKPT2 = ("--set", "learn.checkpoint_every=2")
 
 
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory) -> Path:
     run = tmp_path_factory.mktemp("twin") / "smoke"
-    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), *CKPT2)
     mdarqn("campaign", "run", "--run", str(run), "--quiet")
     return run
 
 
-def killed_then_resumed(tmp_path: Path, crash_at: str, until_day: int | None = None) -> Path:
+def killed(tmp_path: Path, crash_at: str, until_day: int | None = None) -> tuple[Path, list[str]]:
+    """A campaign SIGKILLed at `crash_at`; returns it and what its stage's .partial held at the kill."""
     run = tmp_path / "smoke"
-    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), *CKPT2)
     extra = ["--until-day", str(until_day)] if until_day else []
     r = mdarqn("campaign", "run", "--run", str(run), "--quiet", *extra, crash_at=crash_at, check=False)
     assert r.returncode == -signal.SIGKILL, (r.returncode, r.stderr[-2000:])
     stage, day, _ = crash_at.split(":")
-    assert (run / f"day_{int(day):02d}" / f"{stage}.partial").is_dir()  # really killed inside the stage
-    mdarqn("campaign", "resume", "--run", str(run), "--quiet", *extra)
-    return run
+    partial = run / f"day_{int(day):02d}" / f"{stage}.partial"
+    assert partial.is_dir()  # really killed inside the stage
+    return run, sorted(p.name for p in partial.iterdir())
+
+
+def resumed(run: Path, until_day: int | None = None) -> list[dict]:
+    """Resume; return the events the resume appended, after checking it re-entered the killed stage first."""
+    n = len(events(run))
+    started = [e for e in events(run) if e["event"] == "stage_started"]
+    finished = {(e["day"], e["stage"]) for e in events(run) if e["event"] == "stage_finished"}
+    interrupted = (started[-1]["day"], started[-1]["stage"])
+    assert interrupted not in finished
+    mdarqn("campaign", "resume", "--run", str(run), "--quiet", *(["--until-day", str(until_day)] if until_day else []))
+    new = events(run)[n:]
+    again = [(e["day"], e["stage"]) for e in new if e["event"] == "stage_started"]
+    assert again[0] == interrupted and not set(again) & finished, again  # nothing done is redone
+    return new
+
+
+def learn_checkpoint(run: Path, day: int) -> tuple[int, int]:
+    """(updates, metrics.jsonl lines on disk) of a killed learn stage's checkpoint."""
+    from safetensors.torch import load_file
+
+    partial = run / f"day_{day:02d}" / "learn.partial"
+    t = load_file(str(partial / "checkpoint.safetensors"))
+    return int(t["progress.updates"][0]), len((partial / "metrics.jsonl").read_text().splitlines())
+
+
+def resumed_from(new_events: list[dict], stage: str, day: int) -> list[dict]:
+    return [e["progress"] for e in new_events
+            if e["event"] == "checkpoint_resumed" and e["stage"] == stage and e["day"] == day]
 
 
 def test_twin_is_complete(twin):
@@ -40,31 +74,45 @@ def test_twin_is_complete(twin):
 
 
 def test_kill_in_day3_learn_after_a_checkpoint(twin, tmp_path):
-    # smoke: 2 passes x 2 minibatches = 4 updates, checkpoint every update; point 3 = just after the
-    # 2nd update's checkpoint was written
-    run = killed_then_resumed(tmp_path, "learn:3:3")
+    # day 3 learn: crash points after update 1 (1), update 2 (2), update 2's checkpoint (3), update 3 (4), ...
+    run, held = killed(tmp_path, "learn:3:3")
+    assert "checkpoint.safetensors" in held and learn_checkpoint(run, 3) == (2, 2)
+    new = resumed(run)
+    assert [p["updates"] for p in resumed_from(new, "learn", 3)] == [2]
     assert hashes(run) == hashes(twin)
 
 
 def test_kill_in_day3_learn_between_checkpoints(twin, tmp_path):
-    run = killed_then_resumed(tmp_path, "learn:3:2")  # after update 2, before its checkpoint
+    run, held = killed(tmp_path, "learn:3:4")  # update 3 done, not checkpointed: it is lost and redone
+    updates, lines = learn_checkpoint(run, 3)
+    assert updates == 2 and lines >= 2  # metrics lines on disk, possibly past the checkpoint: cut back to it
+    new = resumed(run)
+    assert [p["updates"] for p in resumed_from(new, "learn", 3)] == [2]
+    metrics = [json.loads(x) for x in (run / "day_03" / "learn" / "metrics.jsonl").read_text().splitlines()]
+    assert [m["update"] for m in metrics] == [1, 2, 3, 4]
     assert hashes(run) == hashes(twin)
 
 
 def test_kill_during_collect(twin, tmp_path):
-    # smoke: 12 steps in episodes of 4; point 6 = the 1st step of episode 2 was just logged
-    run = killed_then_resumed(tmp_path, "collect:2:6", until_day=2)
+    # smoke: 12 steps in episodes of 4; a crash point after each step and after each episode's flush:
+    # point 6 = the 1st step of episode 2 was just logged, episode 1 is checkpointed
+    run, held = killed(tmp_path, "collect:2:6", until_day=2)
+    assert json.loads((run / "day_02" / "collect.partial" / "checkpoint.json").read_text()) == {"episodes": 1}
+    new = resumed(run, until_day=2)
+    assert resumed_from(new, "collect", 2) == [{"episodes": 1, "steps": 4}]
     h, t = hashes(run), hashes(twin)
     assert h == {k: v for k, v in t.items() if k.startswith(("day_01", "day_02", "testset"))}
 
 
 def test_kill_between_publish_and_done(twin, tmp_path):
     run = tmp_path / "smoke"
-    mdarqn("campaign", "new", str(run), "--config", str(SMOKE))
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), *CKPT2)
     r = mdarqn("campaign", "run", "--run", str(run), "--quiet", crash_at="augment:1:2", check=False)
     assert r.returncode == -signal.SIGKILL
     assert (run / "day_01" / "augment").is_dir() and not (run / "day_01" / "augment" / "DONE.json").exists()
-    mdarqn("campaign", "resume", "--run", str(run), "--quiet", "--until-day", "1")
+    new = resumed(run, until_day=1)
+    (redo,) = [e for e in new if e["event"] == "published_without_done_discarded"]
+    assert redo["stage"] == "augment" and redo["files"] == ["plan.npz"]
     assert hashes(run) == {k: v for k, v in hashes(twin).items() if k.startswith(("day_01", "testset"))}
 
 
@@ -79,7 +127,6 @@ def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
     assert {k: v for k, v in f.items() if k.startswith("day_03")} == \
         {k: v for k, v in t.items() if k.startswith("day_03")}
     # honest chain: the fork's day-3 learn names the parent's day-2 update_target as its input
-    import json
     learn = json.loads((fork / "day_03" / "learn" / "DONE.json").read_text())
     parent_ut = json.loads((twin / "day_02" / "update_target" / "DONE.json").read_text())
     assert learn["inputs"]["update_target"] == parent_ut["fingerprint"]
