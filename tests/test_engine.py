@@ -82,13 +82,95 @@ def test_failure_leaves_partial_and_an_event(run_dir):
 
 
 def test_published_without_done_is_taken_back(run_dir):
-    """A kill between the rename and DONE.json: the stage is not done, and a rerun completes it."""
+    """A kill between the rename and DONE.json (or a DONE.json write that failed, leaving its temp file): the
+    stage is not done; a rerun redoes it from nothing, so no stale file is published as an output."""
     final = run_dir.stage_dir(1, "collect")
     final.mkdir(parents=True)
     (final / "stale.txt").write_text("x")
+    (final / ".DONE.json.tmp").write_text("{")
     assert stage_state(run_dir, 1, "collect") == "partial"
     ran, done = run_stage(run_dir, from_dict({}), make_stage("collect"), 1)
     assert ran and json.loads((final / "DONE.json").read_text())["fingerprint"] == done["fingerprint"]
+    assert sorted(p.name for p in final.iterdir()) == ["DONE.json", "out.txt"]
+    assert list(done["outputs"]) == ["out.txt"]
+    (ev,) = [e for e in read_events(run_dir.root) if e["event"] == "published_without_done_discarded"]
+    assert ev["files"] == [".DONE.json.tmp", "stale.txt"]
+
+
+def test_temp_files_are_never_published_and_outputs_are_fsynced(run_dir, monkeypatch):
+    import os
+
+    mod = make_stage("augment")
+    inner = mod.run
+
+    def run(ctx):
+        (ctx.work / ".plan.npz.tmp").write_bytes(b"torn")  # an atomic write that was interrupted
+        (ctx.work / "sub").mkdir()
+        (ctx.work / "sub" / "a.bin").write_bytes(b"a")
+        return inner(ctx)
+
+    mod.run = run
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(os.readlink(f"/proc/self/fd/{fd}")), real(fd))[1])
+    _, done = run_stage(run_dir, from_dict({}), mod, 1)
+    assert sorted(done["outputs"]) == ["out.txt", "sub/a.bin"]
+    final = run_dir.stage_dir(1, "augment")
+    assert not (final / ".plan.npz.tmp").exists()
+    partial = str(run_dir.partial_dir(1, "augment"))
+    # every file and directory synced under its .partial name, before the rename; then the parent after it
+    for p in (f"{partial}/out.txt", f"{partial}/sub/a.bin", f"{partial}/sub", partial):
+        assert p in synced, (p, synced)
+    assert synced.index(partial) < synced.index(str(final.parent))
+
+
+def test_a_stage_without_checkpoints_starts_from_an_empty_partial(run_dir):
+    partial = run_dir.partial_dir(1, "evaluate")
+    partial.mkdir(parents=True)
+    (partial / "attention").mkdir()
+    (partial / "attention" / "old.png").write_bytes(b"torn")
+    _, done = run_stage(run_dir, from_dict({}), make_stage("evaluate"), 1)
+    assert list(done["outputs"]) == ["out.txt"]
+    (ev,) = [e for e in read_events(run_dir.root) if e["event"] == "partial_discarded"]
+    assert ev["stage"] == "evaluate" and ev["files"] == ["attention"]
+
+
+def test_a_damaged_input_stops_the_stage_before_it_starts(run_dir):
+    from mdarqn_cli.errors import DamagedArtifact, StageFailed
+
+    cfg = from_dict({})
+    run_stage(run_dir, cfg, make_stage("collect"), 1)
+    (run_dir.stage_dir(1, "collect") / "out.txt").write_text("tampered")
+    with pytest.raises(DamagedArtifact) as e:
+        run_stage(run_dir, cfg, make_stage("augment", upstream="collect"), 1)
+    assert isinstance(e.value, StageFailed)  # exit code 1: not the user's mistake
+    assert str(e.value) == (f"{run_dir.stage_dir(1, 'collect')}/out.txt: damaged (sha256 differs from DONE.json), "
+                            f"day 1 collect is needed by day 1 augment; recompute it with `mdarqn day run --day 1 "
+                            f"--run {run_dir.root} --force`")
+    assert not run_dir.partial_dir(1, "augment").exists()
+    assert [e["event"] for e in read_events(run_dir.root)] == ["stage_started", "stage_finished"]
+
+
+def test_an_unwritable_partial_is_one_line_naming_the_device(run_dir):
+    """A real ENOSPC from inside a stage (a write to /dev/full, which is always full; the write error names no
+    file, so the line names the file the stage wrote last). The tmpfs tests in test_faults fill a real disk."""
+    from mdarqn_cli.errors import WriteRefused
+
+    mod = make_stage("learn")
+
+    def run(ctx):
+        (ctx.work / "checkpoint.safetensors").write_bytes(b"x")
+        with open("/dev/full", "wb") as f:
+            f.write(b"x" * 10)
+            f.flush()
+
+    mod.run = run
+    with pytest.raises(WriteRefused) as e:
+        run_stage(run_dir, from_dict({}), mod, 1)
+    where = run_dir.partial_dir(1, "learn") / "checkpoint.safetensors"
+    assert str(e.value).startswith("no space left on ") and f" while writing {where}; free space and run " \
+        f"`mdarqn campaign resume --run {run_dir.root}`" in str(e.value)
+    assert read_events(run_dir.root)[-1]["event"] == "stage_failed"
 
 
 def test_paths_cannot_escape(run_dir):
