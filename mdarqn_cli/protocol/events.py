@@ -15,10 +15,13 @@ def append_event(run_dir: Path, event: str, *, journal: str = EVENTS, **fields: 
     """Append one JSON line and fsync it (with O_APPEND a line from any of several processes stays whole)."""
     rec = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "event": event, **fields}
     line = (json.dumps(rec, sort_keys=True) + "\n").encode()
-    fd = os.open(Path(run_dir) / journal, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    path = Path(run_dir) / journal
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, line)
         os.fsync(fd)
+    except OSError as e:  # a full disk: name the journal (os.write's error names no file)
+        raise OSError(e.errno, e.strerror, str(path)) from e
     finally:
         os.close(fd)
 
