@@ -7,9 +7,10 @@ Two campaigns: fp32 and bf16, both collecting with 2 worker processes and checkp
 updates; each twin runs uninterrupted with ONE collect process, so the soak also holds parallel collect to
 the serial bytes. Kill instants: a target stage is chosen in campaign order; once events.jsonl shows it
 started, the process group is killed after a random delay drawn uniformly over the twin's duration of that
-stage; a target that a kill missed (the stage finished first) is tried again. After each collect kill, the
-resume's collect is killed while it rewrites the log prefix (as soon as `interactions.mcap.resume` exists,
-after a random 0-3 ms). Seeds are printed: MDARQN_SOAK_SEED=N replays a run's choices.
+stage (twice that for parallel collect, whose workers start first); a target that a kill missed (the stage
+finished first) is tried again. After a collect kill that left whole episodes, the resume's collect is killed
+while it rewrites the log prefix (as soon as `interactions.mcap.resume` exists, after a random 0-3 ms).
+Seeds are printed: MDARQN_SOAK_SEED=N replays a run's choices.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ ORDER = [(1, "collect"), (1, "augment"), (1, "learn"), (1, "update_target"), (0,
 TARGETS = [(1, "collect"), (1, "learn"), (1, "update_target"), (0, "testset"), (1, "evaluate"), (2, "collect"),
            (2, "augment"), (2, "learn"), (2, "update_target"), (2, "evaluate"), (3, "collect"), (3, "learn")]
 TRIES = 3  # kills aimed at one target before moving on
+#: collect with 2 spawned workers takes longer than the serial twin's (the workers start first): delays span more
+SPAN = {"collect": 2.0}
 
 
 class Journal:
@@ -111,13 +114,13 @@ def soak(run: Path, twin_seconds: dict, rng: random.Random, log: list[dict], lab
             for e in journal.poll():
                 if e["event"] == "stage_started" and (e["day"], e["stage"]) == target and seen_at is None:
                     seen_at = time.monotonic()
-                    delay = rng.uniform(0.0, twin_seconds[target])
+                    delay = rng.uniform(0.0, twin_seconds[target] * SPAN.get(target[1], 1.0))
             if seen_at is not None:
                 waited = time.monotonic() - seen_at
                 if rewrite and (watch / "interactions.mcap.resume").exists():
                     time.sleep(rng.uniform(0.0, 0.003))
                     break
-                if rewrite and waited >= twin_seconds[target]:  # the rewrite came and went unseen: kill anyway
+                if rewrite and waited >= 3 * twin_seconds[target]:  # the rewrite came and went unseen: kill
                     break
                 if not rewrite and waited >= delay:
                     break
@@ -142,7 +145,7 @@ def soak(run: Path, twin_seconds: dict, rng: random.Random, log: list[dict], lab
             rewrites += 1
             rewrite_next = not rec["rewriting"] and rewrites < 3
             continue
-        if hit is not None and hit[1] == "collect" and not was_done and rewrites < 3 and \
+        if hit is not None and hit[1] == "collect" and (watch / "checkpoint.json").exists() and rewrites < 3 and \
                 not any(r["rewriting"] for r in log if r["campaign"] == label):
             rewrite_next = True  # the next resume's collect: killed while it rewrites the log prefix
             continue
