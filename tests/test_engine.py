@@ -179,3 +179,29 @@ def test_paths_cannot_escape(run_dir):
         run_dir.inside("../elsewhere")
     with pytest.raises(UserError):
         run_dir.inside("/etc/passwd")
+
+
+def test_a_library_error_carrying_enospc_is_a_full_disk(tmp_path):
+    """safetensors reports a full disk as its own error type with the OS error in the text (a real one here,
+    on a 1 MiB tmpfs)."""
+    import subprocess
+
+    import torch
+    from safetensors.torch import save_file
+
+    from mdarqn_cli.errors import fault_line
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1M", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root and mount permission)")
+    try:
+        with pytest.raises(Exception) as e:  # noqa: B017 - the library's own error type, whatever it is called
+            save_file({"w": torch.zeros(1_000_000)}, str(disk / "x.safetensors"))
+        line = fault_line(e.value, writing=f"{disk}/x.safetensors", run="/work/run")
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+    assert not isinstance(e.value, OSError)
+    assert line == (f"no space left on tmpfs at {disk} while writing {disk}/x.safetensors; free space and run "
+                    f"`mdarqn campaign resume --run /work/run`")
+    assert fault_line(ValueError("a bug, not the disk")) is None
