@@ -154,8 +154,13 @@ def test_a_damaged_input_stops_the_stage_before_it_starts(run_dir):
 def test_an_unwritable_partial_is_one_line_naming_the_device(run_dir):
     """A real ENOSPC from inside a stage (a write to /dev/full, which is always full; the write error names no
     file, so the line names the file the stage wrote last). The tmpfs tests in test_faults fill a real disk."""
+    import os
+    import stat
+
     from mdarqn_cli.errors import WriteRefused
 
+    if not (os.path.exists("/dev/full") and stat.S_ISCHR(os.stat("/dev/full").st_mode)):
+        pytest.skip("no /dev/full character device here")  # never create a regular file in its place
     mod = make_stage("learn")
 
     def run(ctx):
