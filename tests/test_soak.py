@@ -7,9 +7,10 @@ Two campaigns: fp32 and bf16, both collecting with 2 worker processes and checkp
 updates; each twin runs uninterrupted with ONE collect process, so the soak also holds parallel collect to
 the serial bytes. Kill instants: a target stage is chosen in campaign order; once events.jsonl shows it
 started, the process group is killed after a random delay drawn uniformly over the twin's duration of that
-stage (twice that for parallel collect, whose workers start first); a target that a kill missed (the stage
-finished first) is tried again. After a collect kill that left whole episodes, the resume's collect is killed
-while it rewrites the log prefix (as soon as `interactions.mcap.resume` exists, after a random 0-3 ms).
+stage (twice that for parallel collect, whose workers start first; days 2 and 3's collect from the instant
+its first episode is checkpointed); a target that a kill missed (the stage finished first) is tried again.
+After a collect kill that left whole episodes, the resume's collect is killed while it rewrites the log
+prefix (as soon as `interactions.mcap.resume` exists, after a random 0-3 ms).
 Seeds are printed: MDARQN_SOAK_SEED=N replays a run's choices.
 """
 
@@ -42,6 +43,9 @@ TARGETS = [(1, "collect"), (1, "learn"), (1, "update_target"), (0, "testset"), (
 TRIES = 3  # kills aimed at one target before moving on
 #: collect with 2 spawned workers takes longer than the serial twin's (the workers start first): delays span more
 SPAN = {"collect": 2.0}
+#: collect targets killed at a random instant after their first whole episode (so the resume has a log prefix to
+#: rewrite, and is killed while it does)
+AFTER_AN_EPISODE = {(2, "collect"), (3, "collect")}
 
 
 class Journal:
@@ -108,13 +112,19 @@ def soak(run: Path, twin_seconds: dict, rng: random.Random, log: list[dict], lab
         t_start = time.monotonic()
         rewrite = rewrite_next and target is not None and target[1] == "collect"
         kind = "log-rewrite" if rewrite else "random"
-        seen_at, delay = None, 0.0
+        seen_at, started_at, delay = None, None, 0.0
         watch = stage_dir(run, *target).with_name(f"{target[1]}.partial") if target else run
         while proc.poll() is None:
             for e in journal.poll():
                 if e["event"] == "stage_started" and (e["day"], e["stage"]) == target and seen_at is None:
-                    seen_at = time.monotonic()
-                    delay = rng.uniform(0.0, twin_seconds[target] * SPAN.get(target[1], 1.0))
+                    started_at = time.monotonic()
+                    if target not in AFTER_AN_EPISODE or rewrite:
+                        seen_at = started_at
+                        delay = rng.uniform(0.0, twin_seconds[target] * SPAN.get(target[1], 1.0))
+            if target in AFTER_AN_EPISODE and not rewrite and seen_at is None and started_at is not None and \
+                    (watch / "checkpoint.json").exists():
+                seen_at = time.monotonic()  # a whole episode is in the log: kill within the rest of the day
+                delay = rng.uniform(0.0, twin_seconds[target] * SPAN["collect"] / 2)
             if seen_at is not None:
                 waited = time.monotonic() - seen_at
                 if rewrite and (watch / "interactions.mcap.resume").exists():
@@ -136,7 +146,7 @@ def soak(run: Path, twin_seconds: dict, rng: random.Random, log: list[dict], lab
         rec = {"campaign": label, "target": list(target) if target else None, "kind": kind,
                "interrupted": list(hit) if hit else None, "done_at_kill": was_done,
                "after_start_s": round(time.monotonic() - t_start, 3),
-               "into_stage_s": round(time.monotonic() - seen_at, 3) if seen_at else None,
+               "into_stage_s": round(time.monotonic() - started_at, 3) if started_at else None,
                "events_at_kill": len(journal.events),
                "rewriting": rewrite and (watch / "interactions.mcap.resume").exists()}
         log.append(rec)
