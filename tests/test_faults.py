@@ -50,6 +50,7 @@ def of(evs: list[dict], kind: str, stage: str) -> list[dict]:
     return [e for e in evs if e["event"] == kind and e.get("stage") == stage]
 
 
+@slow
 def test_a_truncated_learn_checkpoint_is_discarded_and_the_day_relearned(twin, tmp_path):
     run = new(tmp_path)
     killed(run, "learn:1:3")  # crash point 3 = just after the checkpoint of update 2
