@@ -34,6 +34,9 @@ class CampaignLock:
         except BlockingIOError:
             holder = _read_holder(fd)
             os.close(fd)
+            if not holder:  # it took the lock an instant ago and has not written its name yet
+                raise CampaignLocked(f"{self.path.parent}: campaign is in use by another process that is just "
+                                     f"starting; wait for it or stop it") from None
             raise CampaignLocked(
                 f"{self.path.parent}: campaign is in use by pid {holder.get('pid', '?')} on "
                 f"{holder.get('host', '?')} since {holder.get('since', '?')}; wait for it or stop it") from None
