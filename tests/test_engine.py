@@ -82,13 +82,100 @@ def test_failure_leaves_partial_and_an_event(run_dir):
 
 
 def test_published_without_done_is_taken_back(run_dir):
-    """A kill between the rename and DONE.json: the stage is not done, and a rerun completes it."""
+    """A kill between the rename and DONE.json (or a DONE.json write that failed, leaving its temp file): the
+    stage is not done; a rerun redoes it from nothing, so no stale file is published as an output."""
     final = run_dir.stage_dir(1, "collect")
     final.mkdir(parents=True)
     (final / "stale.txt").write_text("x")
+    (final / ".DONE.json.tmp").write_text("{")
     assert stage_state(run_dir, 1, "collect") == "partial"
     ran, done = run_stage(run_dir, from_dict({}), make_stage("collect"), 1)
     assert ran and json.loads((final / "DONE.json").read_text())["fingerprint"] == done["fingerprint"]
+    assert sorted(p.name for p in final.iterdir()) == ["DONE.json", "out.txt"]
+    assert list(done["outputs"]) == ["out.txt"]
+    (ev,) = [e for e in read_events(run_dir.root) if e["event"] == "published_without_done_discarded"]
+    assert ev["files"] == [".DONE.json.tmp", "stale.txt"]
+
+
+def test_temp_files_are_never_published_and_outputs_are_fsynced(run_dir, monkeypatch):
+    import os
+
+    mod = make_stage("augment")
+    inner = mod.run
+
+    def run(ctx):
+        (ctx.work / ".plan.npz.tmp").write_bytes(b"torn")  # an atomic write that was interrupted
+        (ctx.work / "sub").mkdir()
+        (ctx.work / "sub" / "a.bin").write_bytes(b"a")
+        return inner(ctx)
+
+    mod.run = run
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(os.readlink(f"/proc/self/fd/{fd}")), real(fd))[1])
+    _, done = run_stage(run_dir, from_dict({}), mod, 1)
+    assert sorted(done["outputs"]) == ["out.txt", "sub/a.bin"]
+    final = run_dir.stage_dir(1, "augment")
+    assert not (final / ".plan.npz.tmp").exists()
+    partial = str(run_dir.partial_dir(1, "augment"))
+    # every file and directory synced under its .partial name, before the rename; then the parent after it
+    for p in (f"{partial}/out.txt", f"{partial}/sub/a.bin", f"{partial}/sub", partial):
+        assert p in synced, (p, synced)
+    assert synced.index(partial) < synced.index(str(final.parent))
+
+
+def test_a_stage_without_checkpoints_starts_from_an_empty_partial(run_dir):
+    partial = run_dir.partial_dir(1, "evaluate")
+    partial.mkdir(parents=True)
+    (partial / "attention").mkdir()
+    (partial / "attention" / "old.png").write_bytes(b"torn")
+    _, done = run_stage(run_dir, from_dict({}), make_stage("evaluate"), 1)
+    assert list(done["outputs"]) == ["out.txt"]
+    (ev,) = [e for e in read_events(run_dir.root) if e["event"] == "partial_discarded"]
+    assert ev["stage"] == "evaluate" and ev["files"] == ["attention"]
+
+
+def test_a_damaged_input_stops_the_stage_before_it_starts(run_dir):
+    from mdarqn_cli.errors import DamagedArtifact, StageFailed
+
+    cfg = from_dict({})
+    run_stage(run_dir, cfg, make_stage("collect"), 1)
+    (run_dir.stage_dir(1, "collect") / "out.txt").write_text("tampered")
+    with pytest.raises(DamagedArtifact) as e:
+        run_stage(run_dir, cfg, make_stage("augment", upstream="collect"), 1)
+    assert isinstance(e.value, StageFailed)  # exit code 1: not the user's mistake
+    assert str(e.value) == (f"{run_dir.stage_dir(1, 'collect')}/out.txt: damaged (sha256 differs from DONE.json), "
+                            f"day 1 collect is needed by day 1 augment; recompute it with `mdarqn day run --day 1 "
+                            f"--run {run_dir.root} --force`")
+    assert not run_dir.partial_dir(1, "augment").exists()
+    assert [e["event"] for e in read_events(run_dir.root)] == ["stage_started", "stage_finished"]
+
+
+def test_an_unwritable_partial_is_one_line_naming_the_device(run_dir):
+    """A real ENOSPC from inside a stage (a write to /dev/full, which is always full; the write error names no
+    file, so the line names the file the stage wrote last). The tmpfs tests in test_faults fill a real disk."""
+    import os
+    import stat
+
+    from mdarqn_cli.errors import WriteRefused
+
+    if not (os.path.exists("/dev/full") and stat.S_ISCHR(os.stat("/dev/full").st_mode)):
+        pytest.skip("no /dev/full character device here")  # never create a regular file in its place
+    mod = make_stage("learn")
+
+    def run(ctx):
+        (ctx.work / "checkpoint.safetensors").write_bytes(b"x")
+        with open("/dev/full", "wb") as f:
+            f.write(b"x" * 10)
+            f.flush()
+
+    mod.run = run
+    with pytest.raises(WriteRefused) as e:
+        run_stage(run_dir, from_dict({}), mod, 1)
+    where = run_dir.partial_dir(1, "learn") / "checkpoint.safetensors"
+    assert str(e.value).startswith("no space left on ") and f" while writing {where}; free space and run " \
+        f"`mdarqn campaign resume --run {run_dir.root}`" in str(e.value)
+    assert read_events(run_dir.root)[-1]["event"] == "stage_failed"
 
 
 def test_paths_cannot_escape(run_dir):
@@ -97,3 +184,29 @@ def test_paths_cannot_escape(run_dir):
         run_dir.inside("../elsewhere")
     with pytest.raises(UserError):
         run_dir.inside("/etc/passwd")
+
+
+def test_a_library_error_carrying_enospc_is_a_full_disk(tmp_path):
+    """safetensors reports a full disk as its own error type with the OS error in the text (a real one here,
+    on a 1 MiB tmpfs)."""
+    import subprocess
+
+    import torch
+    from safetensors.torch import save_file
+
+    from mdarqn_cli.errors import fault_line
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1M", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root and mount permission)")
+    try:
+        with pytest.raises(Exception) as e:  # noqa: B017 - the library's own error type, whatever it is called
+            save_file({"w": torch.zeros(1_000_000)}, str(disk / "x.safetensors"))
+        line = fault_line(e.value, writing=f"{disk}/x.safetensors", run="/work/run")
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+    assert not isinstance(e.value, OSError)
+    assert line == (f"no space left on tmpfs at {disk} while writing {disk}/x.safetensors; free space and run "
+                    f"`mdarqn campaign resume --run /work/run`")
+    assert fault_line(ValueError("a bug, not the disk")) is None

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from mdarqn_cli.cli.common import AcceptCodeOption, QuietOption, RichProgress, RunOption
+from mdarqn_cli.cli.verify import verify as verify_command
 from mdarqn_cli.config import Ablation, builtin_names, resolve, to_yaml
 from mdarqn_cli.protocol.campaign import Campaign
 from mdarqn_cli.protocol.rundir import STAGES, find_run
@@ -190,3 +191,6 @@ def set_device(device: str = typer.Argument(..., metavar="DEVICE", help="cpu or 
         else "")
     typer.echo(f"{c.run.root}: device {change['old']} -> {change['new']} (recorded in events.jsonl){gone}\n"
                f"next: mdarqn campaign resume --run {c.run.root}")
+
+
+app.command("verify")(verify_command)

@@ -20,6 +20,8 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.errors import DataError
+from mdarqn_cli.protocol.atomic import fsync_dir
+from mdarqn_cli.protocol.checkpoint import safetensors_checkpoint
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
 from mdarqn_cli.seeding import rng_for
@@ -70,6 +72,7 @@ def _checkpoint(path: Path, day, metrics_len: int) -> None:
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())
     os.replace(tmp, path)
+    fsync_dir(path.parent)
 
 
 def _restore(path: Path, day) -> int:
@@ -115,7 +118,7 @@ def run(ctx) -> dict[str, Any]:
                       minibatch=lc.minibatch, rng=rng_for(cfg.seed, ctx.day, NAME), depth_max_mm=cfg.depth_max_mm,
                       prefetch=PREFETCH)
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
-    if ckpt.exists():
+    if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
         metrics_len = _restore(ckpt, day)
         with open(metrics_path, "r+b") as f:
             f.truncate(metrics_len)
