@@ -75,7 +75,14 @@ def test_demo_runs_from_any_folder_under_dot_runs(demo):
         assert row in r.stdout, r.stdout
     page = (run / "report" / "index.md").read_text()
     assert [x for x in page.splitlines() if x.startswith("## ")][0] == "## Summary"  # the page opens with it
-    assert "| Visible-state ceiling of the world | not measured | not measured | not measured |" in page
+    # the test set stage measured the ceiling on its own steps (issue 10): its figure, not "not measured"
+    from mdarqn_cli.report.tables import fmt
+
+    ceiling = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]
+    row = next(x for x in page.splitlines() if x.startswith("| Visible-state ceiling of the world |"))
+    cells = [x.strip() for x in row.strip("|").split("|")]
+    assert cells[1:4] == [fmt(ceiling[k]) for k in ("accuracy", "tpr", "fpr")]
+    assert cells[4] == "not measured"  # a ceiling of the live handshake ratio is not measured
     assert "W/L/H/S" in page and "W/L/Wv/H" not in page
 
 
