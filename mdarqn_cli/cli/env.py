@@ -15,9 +15,9 @@ app = typer.Typer(help="Look at the simulated world and calibrate it.", no_args_
 
 @app.command("preview")
 def preview(
-    steps: int = typer.Option(8, "--steps", "-n", help="Decisions to show, one row each."),
-    out: Path = typer.Option(..., "--out", "-o", help="Directory for preview.png."),
-    seed: int = typer.Option(0, "--seed", help="World seed (reset(seed=...))."),
+    steps: int = typer.Option(8, "--steps", "-n", metavar="N", help="Decisions to show, one row each."),
+    out: Path = typer.Option(..., "--out", "-o", metavar="DIR", help="Directory for preview.png."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED", help="World seed (reset(seed=...))."),
 ) -> None:
     """Write a contact sheet of grey and depth frames with the oracle's labels."""
     from mdarqn_cli.envs.sim.preview import preview as run_preview
@@ -27,11 +27,11 @@ def preview(
 
 @app.command("calibrate")
 def calibrate(
-    steps: int = typer.Option(2000, "--steps", "-n", help="Decisions per policy and for the label walk, over the "
-                              "held-out seeds."),
-    seed: int = typer.Option(0, "--seed", help="Which set of held-out world seeds."),
-    ceiling_steps: int = typer.Option(400, "--ceiling-steps", help="Rendered decisions for the ceiling observer "
-                                      "(0: skip it)."),
+    steps: int = typer.Option(2000, "--steps", "-n", metavar="N",
+                              help="Decisions per policy and for the label walk, over the held-out seeds."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED", help="Which set of held-out world seeds."),
+    ceiling_steps: int = typer.Option(400, "--ceiling-steps", metavar="N",
+                                      help="Rendered decisions for the ceiling observer (0: skip it)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     quiet: bool = QuietOption,
 ) -> None:
@@ -86,10 +86,12 @@ def calibration_table(r: dict) -> str:
 
 @app.command("probe")
 def probe(
-    steps: int = typer.Option(2400, "--steps", "-n", help="Training steps gathered (rendered) on training seeds."),
-    test_steps: int = typer.Option(600, "--test-steps", help="Test steps gathered on held-out seeds."),
-    epochs: int = typer.Option(6, "--epochs", help="Passes over the training steps per stream."),
-    seed: int = typer.Option(0, "--seed", help="Which training and held-out seeds, and the networks' seed."),
+    steps: int = typer.Option(2400, "--steps", "-n", metavar="N",
+                              help="Training steps gathered (rendered) on training seeds."),
+    test_steps: int = typer.Option(600, "--test-steps", metavar="N", help="Test steps gathered on held-out seeds."),
+    epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED",
+                             help="Which training and held-out seeds, and the networks' seed."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:
@@ -117,8 +119,8 @@ def probe(
 
 @app.command("speed")
 def speed(
-    steps: int = typer.Option(200, "--steps", "-n", help="Decisions to time (8 rendered frames each)."),
-    seed: int = typer.Option(0, "--seed", help="World seed."),
+    steps: int = typer.Option(200, "--steps", "-n", metavar="N", help="Decisions to time (8 rendered frames each)."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED", help="World seed."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Steps per second of one process with rendering."""
