@@ -112,7 +112,9 @@ def test_status_prints_the_summary_with_baselines_from_the_test_set(demo, tmp_pa
     assert f"day 1: accuracy {metrics['accuracy']:.3f}" in line
     assert f"always-wait accuracy {wait_acc:.3f}" in line
     assert re.search(rf"best constant \(\w \w+\) accuracy {best:.3f}", line), line
-    assert "ceiling not measured" in line and "paper MDARQN(Aug): accuracy 0.952, TPR 0.905, FPR 0.0315" in line
+    measured = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]
+    assert f"ceiling accuracy {measured['accuracy']:.3f}" in line  # the test set stage measured it (issue 10)
+    assert "paper MDARQN(Aug): accuracy 0.952, TPR 0.905, FPR 0.0315" in line
     # where the test set stage measured the world's ceiling, it is read, not made up
     copy = tmp_path / "copy"
     shutil.copytree(run, copy, symlinks=True)
@@ -123,6 +125,18 @@ def test_status_prints_the_summary_with_baselines_from_the_test_set(demo, tmp_pa
     assert "ceiling accuracy 0.875" in r.stdout, r.stdout
 
 
+def frozen_elsewhere(run: Path, device: str) -> None:
+    """Make `run` what `campaign new --device DEVICE` writes on a machine that has it: the device and the config
+    fingerprint frozen with it (a hand edit without the fingerprint is refused on open, issue 12)."""
+    from mdarqn_cli.protocol.campaign import config_fingerprint
+
+    frozen = yaml.safe_load((run / "campaign.yaml").read_text())
+    frozen["config"]["device"] = device
+    if "config_fingerprint" in frozen:
+        frozen["config_fingerprint"] = config_fingerprint(frozen["config"])
+    (run / "campaign.yaml").write_text(yaml.safe_dump(frozen))
+
+
 @pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this torch has CUDA")
 def test_cuda_refused_at_new_and_moved_with_set_device(demo, tmp_path):
     line = one_error_line(mdarqn("campaign", "new", "c", "--config", "smoke", "--device", "cuda", cwd=tmp_path))
@@ -131,9 +145,7 @@ def test_cuda_refused_at_new_and_moved_with_set_device(demo, tmp_path):
     # a campaign frozen on a machine with CUDA, opened here
     assert mdarqn("campaign", "new", "c", "--config", "smoke", cwd=tmp_path).returncode == 0
     run = tmp_path / "runs" / "c"
-    frozen = yaml.safe_load((run / "campaign.yaml").read_text())
-    frozen["config"]["device"] = "cuda"
-    (run / "campaign.yaml").write_text(yaml.safe_dump(frozen))
+    frozen_elsewhere(run, "cuda")
     (run / "day_01" / "collect.partial").mkdir(parents=True)  # work in progress made on the other device
     line = one_error_line(mdarqn("campaign", "run", "--run", str(run), cwd=tmp_path))
     assert f"campaign set-device --run {run} cpu" in line
@@ -157,9 +169,7 @@ def test_set_device_refuses_done_stages_unless_discarded(demo, tmp_path):
     here, run, _ = demo
     copy = tmp_path / "gpu-made"
     shutil.copytree(run, copy, symlinks=True)
-    frozen = yaml.safe_load((copy / "campaign.yaml").read_text())
-    frozen["config"]["device"] = "cuda"
-    (copy / "campaign.yaml").write_text(yaml.safe_dump(frozen))
+    frozen_elsewhere(copy, "cuda")
     line = one_error_line(mdarqn("campaign", "set-device", "--run", str(copy), "cpu", cwd=here))
     assert "days 1..1 have stages done on cuda" in line and "--discard" in line
     assert (copy / "day_01" / "learn" / "DONE.json").is_file()

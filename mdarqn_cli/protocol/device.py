@@ -79,8 +79,11 @@ def set_device(campaign: Any, device: str, *, discard: bool = False) -> dict[str
         partial = sorted(p for p in run.root.glob("day_*/*.partial") if p.is_dir())
         for p in partial:
             shutil.rmtree(p)
+        from mdarqn_cli.protocol.campaign import config_fingerprint
+
         frozen = dict(campaign.frozen)
         frozen["config"] = cfg.to_dict()
+        frozen["config_fingerprint"] = config_fingerprint(cfg)  # a change through the front door, not an edit
         write_text(run.campaign_file, yaml.safe_dump(frozen, sort_keys=True))
         change = {"old": old, "new": device, "changed": True, "discarded_days": discarded_days,
                   "discarded_partial": [p.relative_to(run.root).as_posix() for p in partial]}
