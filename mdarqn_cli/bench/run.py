@@ -51,12 +51,12 @@ def _sizes(quick: bool) -> dict[str, int]:
 def machine() -> dict[str, Any]:
     """What the figures were measured on, including the load other processes put on it."""
     from mdarqn_cli.allocator import tune_allocator
-    from mdarqn_cli.protocol.stages.common import _has_bf16_units
+    from mdarqn_cli.hardware import cpu_has_bf16
 
     return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
             "allocator_tuned": tune_allocator(),
             "torch_threads": torch.get_num_threads(), "torch": torch.__version__,
-            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "bf16_units": _has_bf16_units(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(), "bf16_units": cpu_has_bf16(),
             "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
             "load_average": list(os.getloadavg())}
 

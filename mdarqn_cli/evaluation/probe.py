@@ -151,18 +151,16 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
           batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
           sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
-    import torch
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
 
     if train_steps < batch or test_steps < 1:
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
     if precision == "auto":
-        from mdarqn_cli.protocol.stages.common import _has_bf16_units
+        from mdarqn_cli.hardware import cpu_has_bf16
 
-        precision = "bf16" if _has_bf16_units() else "fp32"
+        precision = "bf16" if cpu_has_bf16() else "fp32"
     t0 = time.monotonic()
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
     bar = progress or (lambda *a, **k: _Null())
     with bar("probe: gather", total=(n_train + n_test) * episode) as b:

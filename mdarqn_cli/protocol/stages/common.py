@@ -27,15 +27,9 @@ def resolved_precision(cfg: CampaignConfig) -> str:
         import torch
 
         return "bf16" if torch.cuda.is_available() and torch.cuda.is_bf16_supported() else "fp32"
-    return "bf16" if _has_bf16_units() else "fp32"
+    from mdarqn_cli.hardware import cpu_has_bf16
 
-
-def _has_bf16_units() -> bool:
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return "amx_bf16" in flags or "avx512_bf16" in flags
+    return "bf16" if cpu_has_bf16() else "fp32"
 
 
 def build_agent(cfg: CampaignConfig):
