@@ -15,8 +15,10 @@ import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -162,7 +164,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         precision = "bf16" if cpu_has_bf16() else "fp32"
     t0 = time.monotonic()
     n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
-    bar = progress or (lambda *a, **k: _Null())
+    bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
     with bar("probe: gather", total=(n_train + n_test) * episode) as b:
         train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, sim=sim,
                        workers=workers, advance=b.advance)
@@ -185,13 +187,3 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     })
     return report
 
-
-class _Null:
-    def __enter__(self) -> _Null:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def advance(self, n: int = 1) -> None:
-        return None
