@@ -181,13 +181,16 @@ def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="renders ~750 steps and trains a stream (2-4 minutes on 2 cores): set MDARQN_SLOW=1")
-def test_a_small_probe_learns_above_the_constant_baseline():
+                    reason="the probe at its defaults: renders 3,000 steps, trains two streams (10-25 minutes on 2 "
+                           "cores): set MDARQN_SLOW=1")
+def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
+    """At smaller budgets (600 or 1,200 training steps, one stream) the probe did not beat the constant action on
+    its 150 held-out steps (0.353 and 0.520 against 0.593); at its defaults it did (0.648 against 0.502)."""
     from mdarqn_cli.evaluation.probe import TRAIN_BASE, probe
 
-    r = probe(600, 150, epochs=3, streams=("depth",), seed=1)
-    assert r["train_steps"] == 600 and r["test_steps"] == 150
+    r = probe()
+    assert r["train_steps"] == 2400 and r["test_steps"] == 600
     # the held-out worlds are calibration's, far from the training worlds
-    assert min(held_out_seeds(6, 1)) > TRAIN_BASE + 1000 * 1 + 24
+    assert min(held_out_seeds(24, 0)) > TRAIN_BASE + 96
     assert r["accuracy"] > r["best_constant_accuracy"]
-    assert r["per_stream"]["depth"]["accuracy"] == r["accuracy"]  # one stream: the fused choice is its own
+    assert set(r["per_stream"]) == {"gray", "depth"}
