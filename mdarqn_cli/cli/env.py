@@ -68,8 +68,8 @@ def calibration_table(r: dict) -> str:
     lines += ["", f"labels (uniform behaviour, {lab['steps']} steps)",
               f"  handshake acceptable  {_v(lab['handshake_acceptable'])}   [0.15-0.35]",
               f"  wait only             {_v(lab['wait_only'])}",
-              "  constant accuracy     " + "  ".join(f"{k} {v:.3f}" for k, v in lab["constant"].items())
-              + "   [each <= 0.6]"]
+              "  constant accuracy, each <= 0.6:",
+              "    " + "  ".join(f"{k} {v:.3f}" for k, v in lab["constant"].items())]
     if c:
         lines += [f"ceiling (segmented picture, {c['steps']} steps)",
                   f"  accuracy {_v(c['accuracy'])} [>= 0.97]  TPR {_v(c['tpr'])}  FPR {_v(c['fpr'])} [<= 0.03]"]
