@@ -105,6 +105,8 @@ def test_temp_files_are_never_published_and_outputs_are_fsynced(run_dir, monkeyp
 
     def run(ctx):
         (ctx.work / ".plan.npz.tmp").write_bytes(b"torn")  # an atomic write that was interrupted
+        # safetensors' own NamedTempFile, as a kill inside save_file left it in CI (soak seed 1095109960)
+        (ctx.work / ".tmp1oRzoj").write_bytes(b"torn")
         (ctx.work / "sub").mkdir()
         (ctx.work / "sub" / "a.bin").write_bytes(b"a")
         return inner(ctx)
@@ -116,7 +118,7 @@ def test_temp_files_are_never_published_and_outputs_are_fsynced(run_dir, monkeyp
     _, done = run_stage(run_dir, from_dict({}), mod, 1)
     assert sorted(done["outputs"]) == ["out.txt", "sub/a.bin"]
     final = run_dir.stage_dir(1, "augment")
-    assert not (final / ".plan.npz.tmp").exists()
+    assert not (final / ".plan.npz.tmp").exists() and not (final / ".tmp1oRzoj").exists()
     partial = str(run_dir.partial_dir(1, "augment"))
     # every file and directory synced under its .partial name, before the rename; then the parent after it
     for p in (f"{partial}/out.txt", f"{partial}/sub/a.bin", f"{partial}/sub", partial):

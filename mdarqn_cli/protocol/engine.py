@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import time
 from collections.abc import Callable
@@ -170,9 +171,14 @@ def _event(run: RunDir, event: str, **fields: Any) -> None:
         pass
 
 
+_LIBRARY_TEMP = re.compile(r"\.tmp[A-Za-z0-9]{6}")
+
+
 def is_temp(p: Path) -> bool:
-    """A leftover of an interrupted atomic write (`.NAME.tmp`): never an output."""
-    return p.name.startswith(".") and p.name.endswith(".tmp")
+    """A leftover of an interrupted atomic write: never an output. Ours are `.NAME.tmp`; safetensors (0.5 and
+    later) writes through a Rust `NamedTempFile` in the same folder, `.tmp` and six random characters, which a
+    kill mid-save leaves behind."""
+    return (p.name.startswith(".") and p.name.endswith(".tmp")) or bool(_LIBRARY_TEMP.fullmatch(p.name))
 
 
 def _seal(partial: Path) -> dict[str, str]:
