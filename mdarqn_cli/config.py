@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 import yaml
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.errors import UserError
 
 #: The built-in experiments shipped with the package: `--config paper`, `mdarqn sweep table1`.
@@ -287,17 +288,10 @@ def from_dict(data: dict[str, Any]) -> CampaignConfig:
         _check(cfg, problems)
     if problems:
         raise ConfigError(problems)
-    if cfg.env.sim:
-        from mdarqn_cli.envs.sim.config import SimConfig  # validated by the simulator's own schema
-
-        try:
-            sim = SimConfig.from_dict(cfg.env.sim)
-        except UserError as e:
-            raise ConfigError([f"env.sim: {e}"]) from None
-    else:
-        from mdarqn_cli.envs.sim.config import SimConfig
-
-        sim = SimConfig()
+    try:  # env.sim is validated by the world's own schema
+        sim = SimConfig.from_dict(cfg.env.sim) if cfg.env.sim else SimConfig()
+    except UserError as e:
+        raise ConfigError([f"env.sim: {e}"]) from None
     if cfg.env.kind == "sim" and cfg.collect.episode_steps > sim.scene_steps:
         # an episode is one scene: the replay memory never pairs s with an s' from another scene
         raise ConfigError([f"collect.episode_steps: expected <= env.sim.scene_steps ({sim.scene_steps}), "

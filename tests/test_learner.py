@@ -133,15 +133,15 @@ def test_state_round_trip_continues_bit_identically(make, tmp_path):
         a.update(real_batch(i))
     a.sync_target()
     a.update(real_batch(2))
-    save_file(a.flat_state(), tmp_path / "state.safetensors")
-    snapshot = a.state_dict()
+    save_file(a.state(), tmp_path / "state.safetensors")
+    snapshot = a.state()
     torch.manual_seed(1)  # differently initialised: everything must come from the saved state
     b = StreamLearner(make())
-    b.load_flat_state(load_file(tmp_path / "state.safetensors"))
+    b.load_state(load_file(tmp_path / "state.safetensors"))
     assert b.updates == 3
     torch.manual_seed(2)
     c = StreamLearner(make())
-    c.load_state_dict(snapshot)
+    c.load_state(snapshot)
     ma = a.update(real_batch(3))
     for other in (b, c):
         assert other.update(real_batch(3)) == ma
@@ -149,12 +149,12 @@ def test_state_round_trip_continues_bit_identically(make, tmp_path):
             assert torch.equal(pa, po)
 
 
-def test_flat_state_with_wrong_keys_is_refused():
+def test_state_with_wrong_keys_is_refused():
     learner = StreamLearner(MDQNStream())
-    flat = learner.flat_state()
+    flat = learner.state()
     del flat["online.head.0.weight"]
     with pytest.raises(ValueError, match="missing"):
-        StreamLearner(MDQNStream()).load_flat_state(flat)
+        StreamLearner(MDQNStream()).load_state(flat)
 
 
 # --- the dual-stream agent -------------------------------------------------------------------------------
@@ -216,20 +216,20 @@ def test_agent_seed_decides_the_initial_weights():
     assert not torch.equal(pa[0], params(a.learners["depth"])[0])
 
 
-def test_agent_full_state_resumes_bit_identically(tmp_path):
+def test_agent_state_resumes_bit_identically(tmp_path):
     a = DualStreamAgent(model="mdqn", seed=1)
     a.update(agent_batches(0))
     a.sync_target()
     a.update(agent_batches(1))
-    save_file(a.full_state(), tmp_path / "agent.safetensors")
+    save_file(a.state(), tmp_path / "agent.safetensors")
     b = DualStreamAgent(model="mdqn", seed=2)
-    b.load_full_state(load_file(tmp_path / "agent.safetensors"))
+    b.load_state(load_file(tmp_path / "agent.safetensors"))
     ma, mb = a.update(agent_batches(2)), b.update(agent_batches(2))
     assert ma == mb
-    fa, fb = a.full_state(), b.full_state()
+    fa, fb = a.state(), b.state()
     assert fa.keys() == fb.keys() and all(torch.equal(fa[k], fb[k]) for k in fa)
     with pytest.raises(ValueError, match="streams"):
-        DualStreamAgent(model="mdqn", streams=("depth",)).load_full_state(fa)
+        DualStreamAgent(model="mdqn", streams=("depth",)).load_state(fa)
 
 
 def test_agent_weights_files(tmp_path):

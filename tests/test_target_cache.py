@@ -115,7 +115,7 @@ def _day(memory: ReplayMemory, prefetch: bool) -> tuple[list[float], dict[str, t
     day = LearningDay(agent, memory, passes=3, mini_buffer=10, minibatch=5, rng=np.random.default_rng(11),
                       depth_max_mm=4000, prefetch=prefetch)
     losses = [out["gray"]["td_loss"] for out in day.run()]
-    return losses, agent.full_state(), int(day.cache.known.sum())
+    return losses, agent.state(), int(day.cache.known.sum())
 
 
 def test_prefetch_changes_nothing(memory: ReplayMemory) -> None:
@@ -127,7 +127,7 @@ def test_prefetch_changes_nothing(memory: ReplayMemory) -> None:
 
 def test_a_checkpoint_of_another_memory_is_refused_in_one_line(memory: ReplayMemory, tmp_path) -> None:
     from mdarqn_cli.errors import DataError
-    from mdarqn_cli.protocol.stages.learn import _checkpoint, _restore
+    from mdarqn_cli.protocol.stages.learn import restore_checkpoint, save_checkpoint
 
     day = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
                       rng=np.random.default_rng(1), depth_max_mm=4000)
@@ -135,14 +135,14 @@ def test_a_checkpoint_of_another_memory_is_refused_in_one_line(memory: ReplayMem
     day.updates, day.rows = 3, np.array([0, 3])
     path = tmp_path / "work" / "checkpoint.safetensors"
     path.parent.mkdir()
-    _checkpoint(path, day, 17)
+    save_checkpoint(path, day, 17)
     back = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
                        rng=np.random.default_rng(5), depth_max_mm=4000)
-    assert _restore(path, back) == 17
+    assert restore_checkpoint(path, back) == 17
     assert back.updates == 3 and back.rows.tolist() == [0, 3] and back.cache.known.tolist() == day.cache.known.tolist()
     assert back.rng.bit_generator.state == day.rng.bit_generator.state
     smaller = LearningDay(DualStreamAgent(model="mdqn", seed=2), memory, passes=2, mini_buffer=4, minibatch=2,
                           rng=np.random.default_rng(5), depth_max_mm=4000)
     smaller.cache = TargetCache(len(memory) - 1, ["gray", "depth"])
     with pytest.raises(DataError, match="not this day's"):
-        _restore(path, smaller)
+        restore_checkpoint(path, smaller)

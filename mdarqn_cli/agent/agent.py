@@ -1,10 +1,9 @@
 """The dual-stream agent: one independently trained stream per modality, fused Q-values (paper IV, V-D).
 
-Files: `save_weights(prefix, which)` writes one safetensors file per stream, f"{prefix}_{stream}.safetensors",
-holding that stream's online (or target) network state_dict, with the model settings as string metadata;
-`load_weights` checks them. `full_state()` is everything for a bit-exact resume (online, target,
-optimizer buffers, update counters) as one flat {name: tensor} dict for `safetensors.torch.save_file`,
-keyed "<stream>.<learner key>" (see `StreamLearner.flat_state`).
+It owns the agent's one save format: `state()` / `load_state()`, a flat {name: tensor} dict of everything
+a bit-exact resume needs, which callers store as safetensors. Its one projection for users is the weights
+files: `save_weights(prefix, which)` writes each stream's online (or target) network to
+f"{prefix}_{stream}.safetensors" with the model settings as metadata; `load_weights` checks them.
 """
 
 from __future__ import annotations
@@ -156,17 +155,19 @@ class DualStreamAgent:
 
     # --- state -------------------------------------------------------------------------------------
 
-    def state_dict(self) -> dict:
-        """{"config": settings (plain Python), "streams": {stream: StreamLearner.state_dict()}}."""
-        return {"config": dict(self.config), "streams": {s: l.state_dict() for s, l in self.learners.items()}}
+    def state(self) -> dict[str, torch.Tensor]:
+        """Everything a bit-exact resume needs (online, target, optimizer buffers, update counters) as one
+        flat {"<stream>.<key>": CPU tensor} dict (keys: `StreamLearner.state`): the campaign's state files
+        and the learn stage's checkpoints hold exactly this. A snapshot: later updates do not alter it."""
+        return {f"{s}.{k}": v for s, l in self.learners.items() for k, v in l.state().items()}
 
-    def load_state_dict(self, state: dict) -> None:
-        """Restore `state_dict()`'s output (the streams must match)."""
-        if set(state["streams"]) != set(self.streams):
-            found = sorted(state["streams"])
-            raise ValueError(f"agent state for streams {found}, agent has {list(self.streams)}")
-        for s, st in state["streams"].items():
-            self.learners[s].load_state_dict(st)
+    def load_state(self, tensors: dict[str, torch.Tensor]) -> None:
+        """Restore `state()`; ValueError when the streams or keys do not match this agent."""
+        found = {k.split(".", 1)[0] for k in tensors}
+        if found != set(self.streams):
+            raise ValueError(f"agent state for streams {sorted(found)}, agent has {list(self.streams)}")
+        for s, learner in self.learners.items():
+            learner.load_state({k[len(s) + 1:]: v for k, v in tensors.items() if k.startswith(f"{s}.")})
 
     def _metadata(self, stream: str, which: str) -> dict[str, str]:
         c = self.config
@@ -221,15 +222,3 @@ class DualStreamAgent:
         if which == "target":
             return learner.target
         raise ValueError(f"which must be 'online' or 'target', got {which!r}")
-
-    def full_state(self) -> dict[str, torch.Tensor]:
-        """Everything for a bit-exact resume as a flat {"<stream>.<key>": tensor} dict (safetensors-ready)."""
-        return {f"{s}.{k}": v for s, l in self.learners.items() for k, v in l.flat_state().items()}
-
-    def load_full_state(self, flat: dict[str, torch.Tensor]) -> None:
-        """Inverse of `full_state`; ValueError when the streams or keys do not match."""
-        found = {k.split(".", 1)[0] for k in flat}
-        if found != set(self.streams):
-            raise ValueError(f"agent state for streams {sorted(found)}, agent has {list(self.streams)}")
-        for s, learner in self.learners.items():
-            learner.load_flat_state({k[len(s) + 1:]: v for k, v in flat.items() if k.startswith(f"{s}.")})

@@ -14,8 +14,8 @@ about 7,500 memory rows) runs about a third of the target forward passes and dec
 (issue 6). The cache is filled for a whole mini buffer when it is drawn; one thread decodes the next
 minibatch's s while the current update computes.
 
-`state()` / `load_state()` hold everything a bit-exact resume needs: the agent (online, target, optimizer),
-the update counter, the current mini buffer, the generator and the target cache.
+`state()` / `load_state()` hold everything a bit-exact resume needs: the agent's own `state()` (online,
+target, optimizer) beside the day's update counter, current mini buffer, generator and target cache.
 """
 
 from __future__ import annotations
@@ -169,8 +169,9 @@ class LearningDay:
                 pool.shutdown(wait=True, cancel_futures=True)
 
     def state(self) -> dict[str, torch.Tensor]:
-        """Everything a bit-exact resume needs, as flat tensors (safetensors-ready): "agent.*", "progress.*"."""
-        tensors = {f"agent.{k}": v.detach().contiguous().cpu() for k, v in self.agent.full_state().items()}
+        """Everything a bit-exact resume needs, as flat tensors (safetensors-ready): the agent's `state()`
+        under "agent.", the day's progress (updates, mini buffer, generator, target cache) under "progress."."""
+        tensors = {f"agent.{k}": v for k, v in self.agent.state().items()}
         rng_bytes = np.frombuffer(json.dumps(self.rng.bit_generator.state).encode(), dtype=np.uint8).copy()
         tensors.update({
             "progress.updates": torch.tensor([self.updates], dtype=torch.int64),
@@ -182,7 +183,7 @@ class LearningDay:
 
     def load_state(self, tensors: dict[str, torch.Tensor]) -> None:
         """Restore `state()`; ValueError when it does not belong to this day (another memory, other streams)."""
-        self.agent.load_full_state({k[len("agent."):]: v for k, v in tensors.items() if k.startswith("agent.")})
+        self.agent.load_state({k[len("agent."):]: v for k, v in tensors.items() if k.startswith("agent.")})
         self.cache.load({k[len("progress."):]: v for k, v in tensors.items() if k.startswith("progress.target.")})
         bg = np.random.PCG64()
         bg.state = json.loads(bytes(tensors["progress.rng"].numpy()).decode())

@@ -206,25 +206,11 @@ class StreamLearner:
         metrics["update_ratio"] = update_ratios(before, dict(self.online.named_parameters()))
         return metrics
 
-    def state_dict(self) -> dict:
-        """A snapshot (deep copies, so later updates do not alter it) of the online, target and optimizer
-        state plus the update counter: torch tensors and plain Python."""
-        return copy.deepcopy({"online": self.online.state_dict(), "target": self.target.state_dict(),
-                              "optimizer": self.optimizer.state_dict(), "updates": self.updates})
-
-    def load_state_dict(self, state: dict) -> None:
-        """Restore what `state_dict` returned; training then continues bit-identically (fp32 CPU)."""
-        self.online.load_state_dict(state["online"])
-        self.target.load_state_dict(state["target"])
-        # torch's Optimizer.load_state_dict keeps the given tensors as its buffers: copy them first.
-        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
-        self.updates = int(state["updates"])
-
-    def flat_state(self) -> dict[str, torch.Tensor]:
-        """Everything of `state_dict` as a flat {name: contiguous tensor} dict, for safetensors (no pickle).
-
-        Optimizer buffers are keyed by the online parameter's name: "optim.g.<name>", "optim.g2.<name>".
-        """
+    def state(self) -> dict[str, torch.Tensor]:
+        """This stream's part of `DualStreamAgent.state()`: a snapshot (copies, so later updates do not alter
+        it) of the online and target networks, the optimizer buffers and the update counter, as a flat
+        {name: contiguous CPU tensor} dict: "online.<param>", "target.<param>", "optim.g.<param>",
+        "optim.g2.<param>" (keyed by the online parameter's name) and "updates"."""
         out: dict[str, torch.Tensor] = {}
         for prefix, net in (("online", self.online), ("target", self.target)):
             for k, v in net.state_dict().items():
@@ -237,8 +223,9 @@ class StreamLearner:
         out["updates"] = torch.tensor(self.updates, dtype=torch.int64)
         return out
 
-    def load_flat_state(self, flat: dict[str, torch.Tensor]) -> None:
-        """Inverse of `flat_state`; raises ValueError naming the first missing or unexpected key."""
+    def load_state(self, flat: dict[str, torch.Tensor]) -> None:
+        """Restore `state()`; training then continues bit-identically (fp32 CPU). ValueError naming the
+        first missing or unexpected keys."""
         expected = {f"{pre}.{k}" for pre, net in (("online", self.online), ("target", self.target))
                     for k in net.state_dict()} | {"updates"}
         names = dict(self.online.named_parameters())

@@ -1,4 +1,5 @@
-"""Crash-safe file writes: temp file, fsync, os.replace (DESIGN.md section 3)."""
+"""Crash-safe file writes: temp file, fsync, os.replace (DESIGN.md section 3); bytes, JSON and the
+safetensors files that hold tensor state (the agent's `state()`, learn's checkpoint), with their reader."""
 
 from __future__ import annotations
 
@@ -6,7 +7,10 @@ import contextlib
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import torch
 
 
 def fsync_dir(path: Path) -> None:
@@ -32,6 +36,32 @@ def write_bytes(path: Path, data: bytes) -> None:
         raise OSError(e.errno, e.strerror, str(path)) from e
     os.replace(tmp, path)
     fsync_dir(path.parent)
+
+
+def write_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    """Write a flat {name: tensor} dict as a safetensors file (no pickle, no metadata) so that a reader sees
+    either the old file or the whole new one; the same tensors always give the same bytes."""
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        save_file(tensors, str(tmp))
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+def read_tensors(path: Path) -> dict[str, torch.Tensor]:
+    """The tensors of a safetensors file `write_tensors` wrote (no pickle)."""
+    from safetensors.torch import load_file
+
+    return load_file(str(path))
 
 
 def write_text(path: Path, text: str) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.protocol.stages.common import steering_maps, stimulus_turn
+from mdarqn_cli.protocol.stages.common import sim_config, steering_maps, stimulus_turn
 
 
 def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: range,
@@ -22,6 +22,7 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
     from mdarqn_cli.agent import steering
 
     position = (0, 0)  # I^a_0 = 0 (eq. 7)
+    fov = sim_config(cfg).fov_deg
     thresholds = (cfg.steering.x_thresholds, cfg.steering.y_thresholds)
     for t in steps:
         eps = float(epsilon(t))
@@ -39,7 +40,7 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
             # image x grows rightwards and y downwards; the robot's yaw > 0 turns left and pitch > 0 looks up
             turn = (-yaw, -pitch)
         else:
-            turn = stimulus_turn(info.get("stimuli"))
+            turn = stimulus_turn(info.get("stimuli"), fov)
         env.steer(*turn)
         nxt, reward, terminated, truncated, nxt_info = env.step(action)
         outcome = (nxt_info.get("outcome") or {}).get("handshake")

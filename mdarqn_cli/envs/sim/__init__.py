@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 # MuJoCo picks its GL backend when first imported, by any module of this package (FACTS.md: EGL).
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from mdarqn_cli.envs.sim.config import LAYOUTS, SimConfig  # noqa: E402
+from mdarqn_cli.config_sim import LAYOUTS, SimConfig  # noqa: E402
 
 if TYPE_CHECKING:
     from mdarqn_cli.envs.sim.env import SocialInteractionEnv

@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
-from mdarqn_cli.envs.sim.config import SimConfig
 
 POLICIES: tuple[str, ...] = ("cyclic", "oracle", "always_handshake")
 #: Held-out world seeds start here, far from the small seeds that tests and campaigns use.

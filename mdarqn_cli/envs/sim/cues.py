@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mdarqn_cli.envs.sim.config import SimConfig
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.envs.sim.people import Crowd, Person, wrap
 
 #: Torso half-width (m) at the template height (scene.py: box half size 0.19).

@@ -37,9 +37,9 @@ import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mdarqn_cli.config_sim import SimConfig  # noqa: E402
 from mdarqn_cli.constants import FRAMES, HANDSHAKE, HEIGHT, N_ACTIONS, WAIT, WIDTH  # noqa: E402
 from mdarqn_cli.envs.sim import task  # noqa: E402
-from mdarqn_cli.envs.sim.config import SimConfig  # noqa: E402
 from mdarqn_cli.envs.sim.cues import Cue, observe  # noqa: E402
 from mdarqn_cli.envs.sim.people import Crowd, PeopleIndex, wrap, write_people  # noqa: E402
 from mdarqn_cli.envs.sim.renderer import GreyDepthRenderer  # noqa: E402

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HANDSHAKE, LOOK, WAVE
-from mdarqn_cli.envs.sim.config import SimConfig
 from mdarqn_cli.envs.sim.scene import HIDDEN_Z, PERSON_HEIGHT, Layout
 
 PASSING, APPROACHING, ENGAGED, LEAVING, PHOTO, GROUP = (

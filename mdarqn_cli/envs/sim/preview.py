@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import ACTIONS, FRAMES, HEIGHT, WIDTH
-from mdarqn_cli.envs.sim.config import SimConfig
 from mdarqn_cli.errors import UserError
 
 THUMB = (WIDTH // 2, HEIGHT // 2)

@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HANDSHAKE, LOOK, WAVE
-from mdarqn_cli.envs.sim.config import SimConfig
 
 ARM_JOINTS = ("r_shoulder_pitch", "r_shoulder_roll", "r_elbow", "l_shoulder_pitch", "l_shoulder_roll",
               "l_elbow")

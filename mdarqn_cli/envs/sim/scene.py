@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mdarqn_cli.envs.sim.config import SimConfig
+from mdarqn_cli.config_sim import SimConfig
 
 N_WALLS = 4
 N_FURNITURE = 16

@@ -26,8 +26,8 @@ a hand again.
 
 from __future__ import annotations
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
-from mdarqn_cli.envs.sim.config import SimConfig
 from mdarqn_cli.envs.sim.cues import Cue
 
 

@@ -1,4 +1,5 @@
-"""What several stages share: building the agent and the environment from the frozen config."""
+"""What several stages share: the agent built from the frozen config and its state file between stages
+(`AGENT_STATE`, the agent's `state()`), the simulated world, and stimulus steering."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HEIGHT, WIDTH
+from mdarqn_cli.protocol.atomic import read_tensors, write_tensors
 
 AGENT_STATE = "state.safetensors"
 
@@ -49,39 +52,35 @@ def build_agent(cfg: CampaignConfig):
                            grad_clip=cfg.learn.grad_clip)
 
 
-def save_agent_state(agent, path: Path) -> None:
-    from safetensors.torch import save_file
-
-    tensors = {k: v.detach().contiguous().cpu() for k, v in agent.full_state().items()}
-    save_file(tensors, str(path))
-
-
-def load_agent_state(agent, path: Path) -> None:
-    """Load a checkpoint written by `save_agent_state` (safetensors: no pickles)."""
-    from safetensors.torch import load_file
-
-    agent.load_full_state(load_file(str(path)))
-
-
 def load_agent(cfg: CampaignConfig, state: Path | None):
+    """The campaign's agent: fresh (`build_agent`), then, given a state file (`save_agent`), its `state()`."""
     agent = build_agent(cfg)
     if state is not None:
-        load_agent_state(agent, state)
+        agent.load_state(read_tensors(state))
     return agent
 
 
+def save_agent(agent, work: Path) -> None:
+    """A stage's outputs of the agent: its `state()` as `AGENT_STATE` (what the next stage loads)."""
+    write_tensors(work / AGENT_STATE, agent.state())
+
+
+def sim_config(cfg: CampaignConfig) -> SimConfig:
+    """The simulated world's settings of the campaign (its `env.sim` section over the defaults)."""
+    return SimConfig.from_dict(dict(cfg.env.sim))
+
+
 def make_sim(cfg: CampaignConfig):
-    from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv
+    from mdarqn_cli.envs.sim import SocialInteractionEnv
 
-    return SocialInteractionEnv(SimConfig.from_dict(dict(cfg.env.sim)),
-                                failure_penalty=cfg.reward.failure_penalty)
+    return SocialInteractionEnv(sim_config(cfg), failure_penalty=cfg.reward.failure_penalty)
 
 
-def stimulus_turn(stimuli: dict[str, Any] | None,
-                  fov_deg: tuple[float, float] = (57.0, 44.0)) -> tuple[float, float]:
+def stimulus_turn(stimuli: dict[str, Any] | None, fov_deg: tuple[float, float]) -> tuple[float, float]:
     """Non-greedy steering (DESIGN section 4): look towards movement, else a sound, else keep still.
 
-    A movement at pixel (x, y) of the 320x240 frame turns the head by the angle that centres it.
+    A movement at pixel (x, y) of the 320x240 frame turns the head by the angle that centres it, for a
+    camera of `fov_deg` (horizontal, vertical; `SimConfig.fov_deg`).
     """
     if not stimuli:
         return 0.0, 0.0

@@ -4,8 +4,9 @@ The stage builds the replay memory from the days it covers (the `replay_capacity
 across days, with their augmentation plans), hands it and the day's agent to `agent.day.LearningDay`, and
 owns the files: metrics.jsonl (one line per update: each stream's TD loss, mean max Q, the spread of Q
 across states and across actions, attention entropy, per-layer update/weight ratios) and an in-stage
-checkpoint every `learn.checkpoint_every` updates (the day's `state()` plus the length of metrics.jsonl,
-one safetensors file replaced atomically), so a resume continues bit-exactly.
+checkpoint every `learn.checkpoint_every` updates (`save_checkpoint`: the day's `state()` plus the length of
+metrics.jsonl), so a resume continues bit-exactly. Its outputs: the agent's `state()` (`AGENT_STATE`) and
+the online weights files.
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.errors import DataError
-from mdarqn_cli.protocol.atomic import fsync_dir
+from mdarqn_cli.protocol.atomic import read_tensors, write_tensors
 from mdarqn_cli.protocol.checkpoint import safetensors_checkpoint
 from mdarqn_cli.protocol.crashpoints import crash_point
-from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent
+from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, save_agent
 from mdarqn_cli.seeding import rng_for
 
 NAME = "learn"
@@ -62,24 +63,17 @@ def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
     return out
 
 
-def _checkpoint(path: Path, day, metrics_len: int) -> None:
+def save_checkpoint(path: Path, day, metrics_len: int) -> None:
+    """The in-stage checkpoint: the day's `state()` (the agent's `state()` under "agent.") plus the length of
+    metrics.jsonl it covers, one safetensors file replaced atomically."""
     import torch
-    from safetensors.torch import save_file
 
-    tensors = {**day.state(), "progress.metrics_len": torch.tensor([metrics_len], dtype=torch.int64)}
-    tmp = path.with_name("." + path.name + ".tmp")
-    save_file(tensors, str(tmp))
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
+    write_tensors(path, {**day.state(), "progress.metrics_len": torch.tensor([metrics_len], dtype=torch.int64)})
 
 
-def _restore(path: Path, day) -> int:
+def restore_checkpoint(path: Path, day) -> int:
     """Load the day's state from a checkpoint; returns the length of metrics.jsonl it covers."""
-    from safetensors.torch import load_file
-
-    t = load_file(str(path))
+    t = read_tensors(path)
     try:
         day.load_state(t)
     except ValueError as e:
@@ -107,7 +101,6 @@ def _line(out: dict[str, Any], streams: list[str]) -> dict[str, Any]:
 def run(ctx) -> dict[str, Any]:
     from mdarqn_cli.agent.day import LearningDay
     from mdarqn_cli.allocator import tune_allocator
-    from mdarqn_cli.protocol.stages.common import save_agent_state
 
     tune_allocator()
     cfg, work = ctx.cfg, ctx.work
@@ -119,7 +112,7 @@ def run(ctx) -> dict[str, Any]:
                       prefetch=PREFETCH)
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
     if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
-        metrics_len = _restore(ckpt, day)
+        metrics_len = restore_checkpoint(ckpt, day)
         with open(metrics_path, "r+b") as f:
             f.truncate(metrics_len)
     else:
@@ -133,9 +126,9 @@ def run(ctx) -> dict[str, Any]:
             if day.updates % lc.checkpoint_every == 0 and day.updates < day.total:
                 mf.flush()
                 os.fsync(mf.fileno())
-                _checkpoint(ckpt, day, mf.tell())
+                save_checkpoint(ckpt, day, mf.tell())
                 crash_point(NAME, ctx.day)
-    save_agent_state(agent, work / AGENT_STATE)
+    save_agent(agent, work)
     agent.save_weights(str(work / "online"))
     if ckpt.exists():
         ckpt.unlink()

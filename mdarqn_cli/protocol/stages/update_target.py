@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from mdarqn_cli.config import CampaignConfig
-from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, save_agent_state
+from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, save_agent
 
 NAME = "update_target"
 FORMAT = 1
@@ -22,6 +22,6 @@ def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
 def run(ctx) -> dict[str, Any]:
     agent = load_agent(ctx.cfg, ctx.input("learn") / AGENT_STATE)
     agent.sync_target()
-    save_agent_state(agent, ctx.work / AGENT_STATE)
+    save_agent(agent, ctx.work)
     agent.save_weights(str(ctx.work / "target"), which="target")
     return {"synced": True}

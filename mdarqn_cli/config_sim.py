@@ -1,7 +1,8 @@
-"""Configuration of the simulated public place (DESIGN.md section 5; issue 3, "Simulated environment").
+"""The schema of the simulated public place (DESIGN.md section 5): `SimConfig`, a campaign's `env.sim`.
 
 Every number that shapes the world lives here, with a default, so that a campaign's frozen config says
-exactly which world its robot lived in.
+exactly which world its robot lived in. It sits with `config` at the bottom of the layering (the
+simulator in `envs/sim` and the stages read it; it imports neither); `mdarqn_cli.envs.sim` re-exports it.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from mdarqn_cli.constants import CROP, WIDTH
+from mdarqn_cli.constants import CROP, HEIGHT, WIDTH
 from mdarqn_cli.errors import UserError
 
 LAYOUTS: tuple[str, ...] = ("cafeteria", "common_room", "entrance", "corridor")
@@ -184,6 +185,14 @@ class SimConfig:
         """Half-angle around the robot's heading within which its look or wave reaches someone: the
         network's view plus a body's half width of margin."""
         return math.atan(self.crop_tan) + 0.1
+
+    @property
+    def fov_deg(self) -> tuple[float, float]:
+        """The head camera's (horizontal, vertical) field of view in degrees, as stimulus steering turns by
+        it: `fovy_deg`, and the 4:3 frame's horizontal angle 2 atan(tan(fovy/2) 4/3) to a whole degree
+        (57 x 44 at the default, DESIGN section 5)."""
+        horizontal = 2 * math.atan(math.tan(math.radians(self.fovy_deg) / 2) * WIDTH / HEIGHT)
+        return float(round(math.degrees(horizontal))), float(self.fovy_deg)
 
     @property
     def frame_dt(self) -> float:
