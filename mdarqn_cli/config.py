@@ -13,7 +13,7 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import yaml
 
@@ -22,6 +22,8 @@ from mdarqn_cli.errors import UserError
 
 #: The built-in experiments shipped with the package: `--config paper`, `mdarqn sweep table1`.
 BUILTIN_DIR = Path(__file__).resolve().parent / "experiments"
+
+T = TypeVar("T")
 
 PAPER_STEPS_PER_DAY = [2009, 2009, 620, 2009, 2009, 809, 583, 1105, 100, 422, 192, 46, 1009, 1009]
 
@@ -185,8 +187,11 @@ def _coerce(value: Any, tp: Any, key: str, problems: list[str]) -> Any:
         if not isinstance(value, dict):
             problems.append(f"{key}: expected a mapping, got {value!r}")
         return value
-    if isinstance(tp, types.UnionType):
-        return value
+    if isinstance(tp, types.UnionType):  # `X | None`: None, or an X
+        arms = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None and len(arms) < len(typing.get_args(tp)):
+            return None
+        return _coerce(value, arms[0], key, problems) if len(arms) == 1 else value
     if tp is bool:
         if isinstance(value, bool):
             return value
@@ -217,11 +222,14 @@ def _coerce(value: Any, tp: Any, key: str, problems: list[str]) -> Any:
             problems.append(f"{key}: expected a string, got {value!r}")
         return str(value)
     if dataclasses.is_dataclass(tp):
-        return _build(tp, value, key, problems)
+        return build(tp, value, key, problems)
     return value
 
 
-def _build(cls: type, data: Any, prefix: str, problems: list[str]) -> Any:
+def build(cls: type[T], data: Any, prefix: str, problems: list[str]) -> T:
+    """The typed builder: an instance of the dataclass `cls` from a plain mapping (YAML), every value
+    coerced to its field's type; each problem (an unknown key with the closest valid name, a value of the
+    wrong type) is appended to `problems` as one line "<prefix.key>: ...", and the default is kept."""
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -283,7 +291,7 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
 def from_dict(data: dict[str, Any]) -> CampaignConfig:
     """Build and validate a config; raises ConfigError listing every problem."""
     problems: list[str] = []
-    cfg = _build(CampaignConfig, data, "", problems)
+    cfg = build(CampaignConfig, data, "", problems)
     if not problems:
         _check(cfg, problems)
     if problems:
@@ -355,6 +363,19 @@ def find_config(name: str | Path, kind: Literal["config", "sweep"] = "config") -
     raise ConfigError([f"{name}: no such {what} nor built-in {kind} ({hint}built-in: {listing})"])
 
 
+def read_mapping(path: Path) -> dict[str, Any]:
+    """The YAML mapping of one file as written (an empty file: {}), or a one-line ConfigError naming it."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError([f"{path}: not valid YAML ({str(e).splitlines()[0]})"]) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError([f"{path}: expected a mapping at the top level"])
+    return data
+
+
 def read_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     """A YAML mapping from disk (its `base:` files merged under it), or a ConfigError naming the file;
     a `base:` chain that comes back to a file already in it is refused, naming the files."""
@@ -365,14 +386,7 @@ def read_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]
         raise ConfigError([f"{_chain[-1]}: base: cycle {' -> '.join(str(f) for f in loop)}"])
     if not p.is_file():
         raise ConfigError([f"{p}: no such config file"])
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError([f"{p}: not valid YAML ({str(e).splitlines()[0]})"]) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError([f"{p}: expected a mapping at the top level"])
+    data = read_mapping(p)
     base = data.pop("base", None)
     if base is not None:
         if not isinstance(base, str):

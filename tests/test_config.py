@@ -79,3 +79,48 @@ def test_cli_missing_config_file(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "campaign", "new", str(tmp_path / "c"), "--config",
                         str(tmp_path / "nope.yaml")], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "no such config file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_config_owns_the_sim_schema_without_importing_envs():
+    """config sits at the bottom of the layering: building a config loads nothing of envs/ (nor torch)."""
+    code = ("import sys; from mdarqn_cli.config import from_dict; from_dict({'env': {'sim': {'max_people': 2}}}); "
+            "print(sorted(m for m in sys.modules if m.startswith('mdarqn_cli.envs') or m == 'torch'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         env={"PYTHONPATH": str(ROOT)}).stdout
+    assert out.strip() == "[]"
+    from mdarqn_cli.config_sim import SimConfig
+    from mdarqn_cli.envs.sim import SimConfig as Reexported
+
+    assert Reexported is SimConfig
+    with pytest.raises(ConfigError, match="env.sim: sim: unknown key 'max_peple'"):
+        from_dict({"env": {"sim": {"max_peple": 2}}})
+
+
+def test_stimulus_steering_turns_by_the_configured_field_of_view():
+    import math
+
+    from mdarqn_cli.config_sim import SimConfig
+    from mdarqn_cli.protocol.stages.common import sim_config, stimulus_turn
+
+    assert SimConfig().fov_deg == (57.0, 44.0)  # DESIGN section 5: about 57 x 44 degrees
+    assert sim_config(from_dict({})).fov_deg == (57.0, 44.0)
+    # the frame's right edge and top edge are half a field of view away (yaw > 0 turns left, pitch > 0 looks up)
+    yaw, pitch = stimulus_turn({"movement": [320, 0]}, (57.0, 44.0))
+    assert math.isclose(yaw, -math.radians(28.5)) and math.isclose(pitch, math.radians(22.0))
+    wide = sim_config(from_dict({"env": {"sim": {"fovy_deg": 60.0}}}))
+    assert wide.fov_deg == (75.0, 60.0)  # 2 atan(tan(30 deg) * 4/3) = 75.2 degrees across the 4:3 frame
+    assert stimulus_turn({"sound": {"direction": 0.3}}, wide.fov_deg) == (0.3, 0.0)
+    assert stimulus_turn(None, wide.fov_deg) == (0.0, 0.0)
+
+
+def test_no_private_name_is_imported_across_modules():
+    """A leading underscore means "this module's own": nothing imports one from another module."""
+    import ast
+
+    found = []
+    for path in sorted([*(ROOT / "mdarqn_cli").rglob("*.py"), *(ROOT / "tests").glob("*.py")]):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mdarqn_cli"):
+                found += [f"{path.relative_to(ROOT)}: {a.name}" for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    assert found == []

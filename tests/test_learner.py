@@ -232,6 +232,33 @@ def test_agent_state_resumes_bit_identically(tmp_path):
         DualStreamAgent(model="mdqn", streams=("depth",)).load_state(fa)
 
 
+def test_agent_state_file_is_the_one_format_the_stages_share(tmp_path):
+    """state() through the stages' writer and reader into a fresh, differently seeded agent: bit-exact, the
+    next update identical, the file's bytes a function of the state alone, and state() a snapshot."""
+    from mdarqn_cli.protocol.atomic import read_tensors, write_tensors
+
+    a = DualStreamAgent(seed=1)
+    a.update(agent_batches(0))
+    a.sync_target()
+    a.update(agent_batches(1))
+    snapshot = a.state()
+    write_tensors(tmp_path / "state.safetensors", snapshot)
+    write_tensors(tmp_path / "again.safetensors", dict(reversed(list(a.state().items()))))
+    assert (tmp_path / "state.safetensors").read_bytes() == (tmp_path / "again.safetensors").read_bytes()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    b = DualStreamAgent(seed=2)
+    b.load_state(read_tensors(tmp_path / "state.safetensors"))
+    assert all(torch.equal(x, y) for s in ("gray", "depth") for x, y in
+               zip(params(a.learners[s]), params(b.learners[s]), strict=True))
+    assert b.learners["gray"].updates == 2
+    assert a.update(agent_batches(2)) == b.update(agent_batches(2))
+    sa, sb = a.state(), b.state()
+    assert sa.keys() == sb.keys() == snapshot.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    key = "gray.online.trunk.0.weight"
+    assert not torch.equal(sa[key], snapshot[key])  # the update moved the weights, not the snapshot's copy
+    assert torch.equal(snapshot[key], read_tensors(tmp_path / "state.safetensors")[key])
+
+
 def test_agent_weights_files(tmp_path):
     a = DualStreamAgent(seed=1)
     paths = a.save_weights(tmp_path / "online")

@@ -124,6 +124,39 @@ def test_spec_mistakes_are_named(tmp_path, body, expect):
     assert any(expect in p for p in e.value.problems), e.value.problems
 
 
+@pytest.mark.parametrize("body, expect", [
+    ({"retries": "two", "grid": {"seed": [0]}}, "retries: expected an integer, got 'two'"),
+    ({"resources": {"cpus": 0}, "grid": {"seed": [0]}}, "resources: expected cpus > 0 and gpus >= 0"),
+    ({"resources": {"gpu": 1}, "grid": {"seed": [0]}}, "resources.gpu: unknown key (did you mean 'resources.gpus'?)"),
+    ({"grid": [0, 1]}, "grid: expected a mapping, got [0, 1]"),
+    ({"members": []}, "members: expected a non-empty list of mappings"),
+    ({"members": ["mdqn"]}, "members[0]: expected a mapping, got 'mdqn'"),
+])
+def test_spec_file_is_built_by_the_typed_builder(tmp_path, body, expect):
+    """Each problem of the file itself is one line naming the file and the key, as config's builder words it."""
+    with pytest.raises(ConfigError) as e:
+        load_spec(write_spec(tmp_path, body))
+    path = tmp_path / "spec.yaml"
+    assert any(p.startswith(f"{path}: {expect}") for p in e.value.problems), e.value.problems
+
+
+def test_spec_keys_left_empty_take_their_defaults(tmp_path):
+    p = tmp_path / "spec.yaml"
+    p.write_text(f"base: {ROOT / 'experiments' / 'smoke.yaml'}\nset:\nresources:\nretries:\ngrid: {{seed: [4]}}\n")
+    spec = load_spec(p)
+    assert [m.name for m in spec.members] == ["s4"] and spec.retries == 2 and (spec.cpus, spec.gpus) == (1.0, None)
+
+
+def test_a_bad_spec_key_is_one_line_and_exit_2(tmp_path, capsys):
+    from mdarqn_cli.cli.main import main
+
+    spec = write_spec(tmp_path, {"grid": {"seed": [0]}, "retrys": 1})
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", "status", str(spec)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and err == [f"error: {spec}: retrys: unknown key (did you mean 'retries'?)"]
+
+
 def test_cli_user_error_is_one_line_and_exit_2(tmp_path, capsys):
     from mdarqn_cli.cli.main import main
 

@@ -21,7 +21,6 @@ penalty, seed, device, precision) or any dotted config key (`reward.failure_pena
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -30,7 +29,16 @@ from typing import Any
 
 import yaml
 
-from mdarqn_cli.config import CampaignConfig, ConfigError, find_config, from_dict, read_yaml, set_dotted
+from mdarqn_cli.config import (
+    CampaignConfig,
+    ConfigError,
+    build,
+    find_config,
+    from_dict,
+    read_mapping,
+    read_yaml,
+    set_dotted,
+)
 
 ALIASES: dict[str, str] = {
     "model": "agent.model",
@@ -46,10 +54,31 @@ ALIASES: dict[str, str] = {
 }
 SHORT: dict[str, str] = {"agent.model": "model", "augment.enabled": "augment", "agent.attention": "attention",
                          "agent.streams": "streams", "reward.failure_penalty": "penalty"}
-SPEC_KEYS = ("name", "base", "description", "set", "grid", "members", "retries", "resources")
 DEFAULT_RETRIES = 2
 CUDA_GPU_SHARE = 0.25  # four tiny members share one accelerator unless the spec says otherwise
 _UNSAFE = re.compile(r"[^A-Za-z0-9.+-]+")
+
+
+@dataclass
+class Resources:
+    """What one member asks Ray for; gpus None: 0 on cpu, CUDA_GPU_SHARE on cuda."""
+
+    cpus: float = 1.0
+    gpus: float | None = None
+
+
+@dataclass
+class SpecFile:
+    """The keys of a sweep spec file (the module docstring), as config's typed builder reads them."""
+
+    name: str = ""
+    base: str = ""
+    description: str = ""
+    set: dict[str, Any] = field(default_factory=dict)
+    grid: dict[str, Any] = field(default_factory=dict)
+    members: list[dict[str, Any]] | None = None
+    retries: int = DEFAULT_RETRIES
+    resources: Resources = field(default_factory=Resources)
 
 
 @dataclass
@@ -135,26 +164,8 @@ def safe_name(text: str) -> str:
     return _UNSAFE.sub("-", str(text)).strip("-.") or "member"
 
 
-def _normalise(overrides: Any, where: str, problems: list[str]) -> dict[str, Any]:
-    if not isinstance(overrides, dict):
-        problems.append(f"{where}: expected a mapping of overrides, got {overrides!r}")
-        return {}
+def _normalise(overrides: dict[str, Any]) -> dict[str, Any]:
     return {dotted(str(k)): v for k, v in overrides.items()}
-
-
-def _grid(raw: Any, problems: list[str]) -> list[tuple[str, list[Any]]]:
-    if raw is None:
-        return []
-    if not isinstance(raw, dict):
-        problems.append(f"grid: expected a mapping of key: [values], got {raw!r}")
-        return []
-    axes = []
-    for k, values in raw.items():
-        if not isinstance(values, list) or not values:
-            problems.append(f"grid.{k}: expected a non-empty list of values, got {values!r}")
-            continue
-        axes.append((dotted(str(k)), values))
-    return axes
 
 
 def _join(head_name: str | None, head: list[tuple[str, str]], grid: list[tuple[str, str]], *,
@@ -168,60 +179,49 @@ def _join(head_name: str | None, head: list[tuple[str, str]], grid: list[tuple[s
     return "_".join(x for x in [first, *keep(grid)] if x) or "base"
 
 
+def read_spec_file(path: Path) -> SpecFile:
+    """The spec file's keys, built by config's typed builder and checked; a ConfigError holds one line per
+    problem, each naming the file and the key."""
+    problems: list[str] = []
+    raw = {k: v for k, v in read_mapping(path).items() if v is not None}  # `key:` left empty: the default
+    spec = build(SpecFile, raw, "", problems)
+    if not spec.base:
+        problems.append("base: a sweep needs a base config (e.g. base: ../paper.yaml)")
+    for k, values in spec.grid.items() if isinstance(spec.grid, dict) else ():
+        if not isinstance(values, list) or not values:
+            problems.append(f"grid.{k}: expected a non-empty list of values, got {values!r}")
+    if spec.members is not None and not spec.members:
+        problems.append(f"members: expected a non-empty list of mappings, got {spec.members!r}")
+    if not problems and not spec.grid and not spec.members:
+        problems.append("a sweep needs a grid, a members list, or both")
+    if isinstance(spec.retries, int) and spec.retries < 0:
+        problems.append(f"retries: expected an integer >= 0, got {spec.retries!r}")
+    cpus, gpus = spec.resources.cpus, spec.resources.gpus
+    if isinstance(cpus, float) and (cpus <= 0 or (isinstance(gpus, float) and gpus < 0)):
+        problems.append(f"resources: expected cpus > 0 and gpus >= 0, got {{cpus: {cpus:g}, gpus: {gpus}}}")
+    if problems:
+        raise ConfigError([f"{path}: {p}" for p in problems])
+    return spec
+
+
 def load_spec(path: str | Path, out: str | Path | None = None) -> SweepSpec:
     """Read (a path, or a built-in sweep's name: `table1`), expand and validate a spec; every member's config
     is resolved now, so a bad override is reported (one line per problem, naming the member) before any
     campaign starts."""
     path = find_config(path, "sweep")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError([f"{path}: not valid YAML ({str(e).splitlines()[0]})"]) from None
-    if not isinstance(raw, dict):
-        raise ConfigError([f"{path}: expected a mapping at the top level"])
-    problems: list[str] = []
-    for k in raw:
-        if k not in SPEC_KEYS:
-            close = difflib.get_close_matches(str(k), SPEC_KEYS, n=1)
-            problems.append(f"{path}: {k}: unknown key" + (f" (did you mean {close[0]!r}?)" if close else ""))
-    name = safe_name(raw.get("name") or path.stem)
-    if raw.get("base") is None:
-        problems.append(f"{path}: base: a sweep needs a base config (e.g. base: ../paper.yaml)")
-        raise ConfigError(problems)
-    base = (path.parent / str(raw["base"])).resolve()
-    common = _normalise(raw.get("set") or {}, "set", problems)
-    axes = _grid(raw.get("grid"), problems)
-    listed = raw.get("members")
-    if listed is not None and (not isinstance(listed, list) or not listed):
-        problems.append(f"members: expected a non-empty list of mappings, got {listed!r}")
-        listed = None
-    if not axes and not listed:
-        problems.append(f"{path}: a sweep needs a grid, a members list, or both")
-    retries = raw.get("retries", DEFAULT_RETRIES)
-    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-        problems.append(f"retries: expected an integer >= 0, got {retries!r}")
-        retries = DEFAULT_RETRIES
-    res = raw.get("resources") or {}
-    cpus, gpus = 1.0, None
-    if not isinstance(res, dict) or set(res) - {"cpus", "gpus"}:
-        problems.append(f"resources: expected {{cpus: N, gpus: F}}, got {res!r}")
-    else:
-        try:
-            cpus = float(res.get("cpus", 1))
-            gpus = None if res.get("gpus") is None else float(res["gpus"])
-        except (TypeError, ValueError):
-            problems.append(f"resources: expected numbers, got {res!r}")
-        if cpus <= 0 or (gpus is not None and gpus < 0):
-            problems.append(f"resources: expected cpus > 0 and gpus >= 0, got {res!r}")
-    if problems:
-        raise ConfigError(problems)
+    raw = read_spec_file(path)
+    name = safe_name(raw.name or path.stem)
+    base = (path.parent / raw.base).resolve()
+    common = _normalise(raw.set)
+    axes = [(dotted(str(k)), values) for k, values in raw.grid.items()]
     base_data = read_yaml(base)
+    problems: list[str] = []
 
     heads: list[tuple[str | None, dict[str, Any]]] = []
-    for i, entry in enumerate(listed or [{}]):
-        entry = dict(entry) if isinstance(entry, dict) else entry
-        given = entry.pop("name", None) if isinstance(entry, dict) else None
-        heads.append((None if given is None else safe_name(given), _normalise(entry, f"members[{i}]", problems)))
+    for entry in raw.members or [{}]:
+        entry = dict(entry)
+        given = entry.pop("name", None)
+        heads.append((None if given is None else safe_name(given), _normalise(entry)))
     members: list[Member] = []
     for head_name, head in heads:
         for combo in itertools.product(*[[(k, v) for v in vs] for k, vs in axes]):
@@ -250,5 +250,5 @@ def load_spec(path: str | Path, out: str | Path | None = None) -> SweepSpec:
         raise ConfigError(problems)
     out_dir = Path(out) if out is not None else Path("runs") / name
     return SweepSpec(name=name, path=path.resolve(), base=base, out=out_dir.resolve(), members=members,
-                     retries=retries, cpus=cpus, gpus=gpus, description=str(raw.get("description") or ""),
-                     common=common)
+                     retries=raw.retries, cpus=raw.resources.cpus, gpus=raw.resources.gpus,
+                     description=raw.description, common=common)
