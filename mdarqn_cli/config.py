@@ -1,8 +1,10 @@
-"""The typed campaign config: YAML in, `--set a.b=v` overrides, ablation flags, validation.
+"""The typed campaign config and the one typed builder: YAML in, `--set a.b=v` overrides, ablation flags,
+validation. The bottom of the layering: it imports only `config_sim` (the world's schema) and `errors`.
 
 Every constant of DESIGN.md section 4 has a key here, named after the paper's symbol where it has one.
-A bad config gives one clear line per problem (key, what was expected, the closest valid name for an
-unknown key) as a `ConfigError`, which the CLI prints before exiting with code 2.
+`build` turns a plain mapping into any of these dataclasses (sweep specs use it too); a bad config gives
+one clear line per problem (key, what was expected, the closest valid name for an unknown key) as a
+`ConfigError`, which the CLI prints before exiting with code 2.
 """
 
 from __future__ import annotations

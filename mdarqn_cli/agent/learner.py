@@ -11,6 +11,8 @@ loss_steps="all" uses all 8 steps of MDARQN (authors' DARQN code), "last" step 8
 
 No terminal flag: a campaign never samples an experience without a successor (the last step of a day
 is not used as s), so every target bootstraps.
+
+`StreamLearner.state()` is one stream's part of the agent's one save format (`DualStreamAgent.state()`).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mdarqn_cli.protocol.atomic import write_json
+from mdarqn_cli.protocol.atomic import read_tensors, write_json
 from mdarqn_cli.protocol.events import append_event
 
 
@@ -39,9 +39,7 @@ def safetensors_checkpoint(ctx: Any, path: Path, required: Sequence[str] = (),
     if not path.exists():
         return False
     try:
-        from safetensors.torch import load_file
-
-        tensors = load_file(str(path))
+        tensors = read_tensors(path)
     except Exception as e:  # noqa: BLE001 - whatever the reader says, the file is not a usable checkpoint
         _discard(ctx, path, f"unreadable: {type(e).__name__}: {e}")
         return False

@@ -17,6 +17,9 @@ ordinary campaign, so the spec only has to say which overrides make each member.
 
 Override keys are the ablation names of `mdarqn campaign new` (model, augment, attention, streams,
 penalty, seed, device, precision) or any dotted config key (`reward.failure_penalty`, `learn.lr`).
+
+The file's keys (`SpecFile`) and every member's config are built by config's typed builder, so a mistake
+reads as it does in a campaign config: one line per problem, naming the file (or member) and the key.
 """
 
 from __future__ import annotations

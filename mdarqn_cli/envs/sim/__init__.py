@@ -1,4 +1,5 @@
-"""The simulated public place (MuJoCo): `SimConfig` and `SocialInteractionEnv` (DESIGN.md section 5).
+"""The simulated public place (MuJoCo): `SocialInteractionEnv` (DESIGN.md section 5), and `SimConfig`
+re-exported from `mdarqn_cli.config_sim`, which owns the world's schema.
 
 `SocialInteractionEnv` is imported on first use, so that reading a config does not load MuJoCo or GL.
 """

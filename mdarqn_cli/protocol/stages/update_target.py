@@ -1,4 +1,7 @@
-"""Stage `update_target`: copy the online network into the target network, once per day (DESIGN.md section 4)."""
+"""Stage `update_target`: copy the online network into the target network, once per day (DESIGN.md section 4).
+
+Reads learn's agent state file, writes its own (the agent's `state()` after the copy) and the target
+weights files."""
 
 from __future__ import annotations
 
