@@ -19,8 +19,28 @@ def timed(fn, repeats: int, warmup: int = 1) -> float:
     return best
 
 
+#: A peak whose best timed product took less than this is not a measurement: the timer, the thread pool's wake-up
+#: or a kernel launch weigh as much as the product (`mdarqn bench --quick` times 256 x 256 products).
+MIN_PEAK_SECONDS = 1e-3
+
+
+def peak_measured(peak_seconds: float | None, achieved_gflops: float | None = None,
+                  peak_gflops: float | None = None) -> bool:
+    """Whether a peak can serve as the denominator of an MFU: its product was timed for at least
+    MIN_PEAK_SECONDS, and (when given) the throughput set against it does not exceed it."""
+    if peak_seconds is None or peak_seconds < MIN_PEAK_SECONDS:
+        return False
+    return achieved_gflops is None or peak_gflops is None or (peak_gflops > 0 and achieved_gflops <= peak_gflops)
+
+
 def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5, device: str = "cpu") -> float:
     """GFLOP/s of an n x n by n x n product (2 n^3 FLOPs) in `dtype`, best of `repeats`."""
+    return matmul_peak_timed(dtype, n, repeats, device)[0]
+
+
+def matmul_peak_timed(dtype: torch.dtype, n: int = 2048, repeats: int = 5,
+                      device: str = "cpu") -> tuple[float, float]:
+    """(GFLOP/s, seconds of the best product) of an n x n by n x n product in `dtype`, best of `repeats`."""
     g = torch.Generator(device=device).manual_seed(0)
     a = torch.randn(n, n, generator=g, device=device).to(dtype)
     b = torch.randn(n, n, generator=g, device=device).to(dtype)
@@ -30,4 +50,5 @@ def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5, device: str
         if device == "cuda":
             torch.cuda.synchronize()
 
-    return 2 * n**3 / timed(run, repeats) / 1e9
+    sec = timed(run, repeats)
+    return 2 * n**3 / sec / 1e9, sec

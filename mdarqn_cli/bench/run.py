@@ -28,7 +28,7 @@ import torch
 from mdarqn_cli.bench.collect import collect_rate
 from mdarqn_cli.bench.learner import learner_rate
 from mdarqn_cli.bench.logs import read_log, replay_rate, write_log
-from mdarqn_cli.bench.peak import matmul_peak
+from mdarqn_cli.bench.peak import matmul_peak_timed, peak_measured
 
 SECTIONS = ("machine", "peak", "learner", "decision", "collect", "logs", "replay", "memory", "projection")
 #: A paper-scale replay memory: 3,750 experiences (plus the successor of the newest), two variants each.
@@ -62,9 +62,25 @@ def machine() -> dict[str, Any]:
 
 
 def peak(sz: dict[str, int], devices: list[str]) -> dict[str, Any]:
-    return {d: {"fp32_gflops": matmul_peak(torch.float32, sz["n"], sz["peak_repeats"], d),
-                "bf16_gflops": matmul_peak(torch.bfloat16, sz["n"], sz["peak_repeats"], d),
-                "n": sz["n"]} for d in devices}
+    """Per device: fp32 and bf16 GFLOP/s of a matrix product, the seconds of its best call, and whether that
+    was long enough to be a measurement (`peak_measured`)."""
+    out: dict[str, Any] = {}
+    for d in devices:
+        out[d] = {"n": sz["n"]}
+        for prec, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)):
+            gflops, sec = matmul_peak_timed(dtype, sz["n"], sz["peak_repeats"], d)
+            out[d].update({f"{prec}_gflops": gflops, f"{prec}_seconds": sec, f"{prec}_measured": peak_measured(sec)})
+    return out
+
+
+def mark_mfu(rows: list[dict[str, Any]], peaks: dict[str, Any]) -> None:
+    """`mfu_measured` on each learner row: its peak was measured and the learner does not exceed it (an MFU
+    above 100 % says the peak was not the machine's peak)."""
+    for r in rows:
+        prec = "fp32" if r["reference"] else r["precision"]
+        p = peaks[r["device"]]
+        r["mfu_measured"] = r.get("mfu") is not None and peak_measured(p.get(f"{prec}_seconds"), r["gflops"],
+                                                                        p[f"{prec}_gflops"])
 
 
 def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> list[dict[str, Any]]:
@@ -79,6 +95,7 @@ def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> li
             for r in rows[-2:]:
                 r["speedup_vs_reference"] = ref["seconds_per_update"] / r["seconds_per_update"]
             rows.append(ref)
+    mark_mfu(rows, peaks)
     return rows
 
 
@@ -216,18 +233,28 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print, lear
     return res
 
 
+def _peak_figure(p: dict[str, Any], prec: str) -> str:
+    if not p.get(f"{prec}_measured", True):  # results written before the flag existed: as they were
+        return f"not measured (timed {p[f'{prec}_seconds'] * 1e3:.2f} ms)"
+    return f"{p[f'{prec}_gflops']:.0f} GFLOP/s"
+
+
+def _mfu(r: dict[str, Any]) -> str:
+    return f"{r['mfu'] * 100:.1f}%" if r.get("mfu_measured", r.get("mfu") is not None) else "not measured"
+
+
 def table(res: dict[str, Any]) -> list[tuple[str, str]]:
     """(label, figure) rows for printing."""
     rows = [("load average (start / end)", f"{res['machine']['load_average'][0]:.2f} / "
              f"{res['machine']['load_average_end'][0]:.2f} on {res['machine']['cores']} cores")]
     for d, p in res["peak"].items():
-        rows.append((f"peak {d} fp32 / bf16 (matmul {p['n']})",
-                     f"{p['fp32_gflops']:.0f} / {p['bf16_gflops']:.0f} GFLOP/s"))
+        rows.append((f"peak {d} fp32 / bf16 (matmul {p['n']})", " / ".join(_peak_figure(p, prec)
+                                                                             for prec in ("fp32", "bf16"))))
     for r in res["learner"]:
         name = f"learner {r['model']} {'REFERENCE fp32' if r['reference'] else r['precision']} {r['device']}"
         extra = f", x{r['speedup_vs_reference']:.2f} vs ref" if "speedup_vs_reference" in r else ""
         rows.append((name, f"{r['updates_per_s']:.3f} upd/s, {r['samples_per_s']:.1f} samples/s, "
-                           f"MFU {r['mfu'] * 100:.1f}%{extra}"))
+                           f"MFU {_mfu(r)}{extra}"))
     for d in res["decision"]:
         rows.append((f"decision latency {d['precision']}, {d['threads']} thread(s)",
                      f"{d['median_ms']:.1f} ms median"))

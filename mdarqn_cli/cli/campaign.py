@@ -99,11 +99,28 @@ def _resume(run: str | None, until_day: int | None, quiet: bool, accept_code_cha
 
 
 SYMBOL = {"done": "done", "partial": "partial", "failed": "FAILED", "pending": "-"}
+#: One letter per stage for the compact status: upper case done, lower case partial, ! failed, - pending.
+LETTER = {"collect": "C", "augment": "A", "learn": "L", "update_target": "U", "evaluate": "E"}
+LEGEND = ("stages " + "".join(LETTER[s] for s in STAGES) + ": " + ", ".join(f"{LETTER[s]} {s}" for s in STAGES)
+          + "\n  upper case: done, lower case: partial, !: failed, -: pending; --wide: more")
+
+
+def stage_letters(stages: dict[str, dict]) -> str:
+    """`CAUle`-style: one character per stage of a day, in order (see LEGEND)."""
+    def one(s: str) -> str:
+        state = stages[s]["state"]
+        return {"done": LETTER[s], "partial": LETTER[s].lower(), "failed": "!"}.get(state, "-")
+
+    return "".join(one(s) for s in STAGES)
 
 
 @app.command("status")
-def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", help="Machine-readable.")) -> None:
+def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", help="Machine-readable."),
+           wide: bool = typer.Option(False, "--wide", help="One column per stage with its duration (about 130 "
+                                     "columns); the default fits 80.")) -> None:
     """A table of days x stages (done, partial, failed, pending), durations and key metrics."""
+    from mdarqn_cli.cli.logprogress import duration
+
     c = Campaign.open(find_run(run), check_code=False)
     rows = c.status()
     if json_:
@@ -114,16 +131,24 @@ def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", hel
 
     t = Table(title=f"{c.run.root}")
     t.add_column("day", justify="right")
-    for s in STAGES:
-        t.add_column(s)
+    if wide:
+        for s in STAGES:
+            t.add_column(s)
+    else:
+        t.add_column("stages")
+        t.add_column("time", justify="right")
     for col in ("steps", "hs ok/fail", "td loss", "accuracy", "hs ratio"):
         t.add_column(col, justify="right")
     for r in rows:
         cells = []
-        for s in STAGES:
-            st = r["stages"][s]
-            sec = f" {st['seconds']:.0f}s" if st["seconds"] is not None and st["state"] == "done" else ""
-            cells.append(SYMBOL[st["state"]] + sec)
+        if wide:
+            for s in STAGES:
+                st = r["stages"][s]
+                sec = f" {st['seconds']:.0f}s" if st["seconds"] is not None and st["state"] == "done" else ""
+                cells.append(SYMBOL[st["state"]] + sec)
+        else:
+            secs = [st["seconds"] for st in r["stages"].values() if st["state"] == "done" and st["seconds"] is not None]
+            cells += [stage_letters(r["stages"]), duration(sum(secs)) if secs else ""]
         m = r["metrics"]
         col = m.get("collect", {})
         learn = m.get("learn", {})
@@ -134,8 +159,34 @@ def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", hel
                   f"{sum(td) / len(td):.4f}" if td else "",
                   _fmt(ev.get("accuracy")), _fmt(ev.get("handshake_ratio"))]
         t.add_row(str(r["day"]), *cells)
-    Console().print(t)
-    typer.echo(status_summary(c.run.root))
+    console = Console()
+    if wide:
+        console = Console(width=max(console.width, 130))
+    console.print(t)
+    if not wide:
+        typer.echo(LEGEND)
+    typer.echo(fit_line(status_summary(c.run.root), console))
+
+
+def fit_line(line: str, console) -> str:
+    """`line` wrapped at " | " to the width of a terminal (or of $COLUMNS); one line for logs and pipes."""
+    import os
+
+    if not (console.is_terminal or os.environ.get("COLUMNS")):
+        return line
+    width = console.width
+    out, cur = [], ""
+    for part in line.split(" | "):
+        piece = part if not cur else f"{cur} | {part}"
+        if cur and len(piece) > width:
+            out.append(cur + " |")
+            cur = "  " + part
+        else:
+            cur = piece
+    out.append(cur)
+    import textwrap
+
+    return "\n".join(w for ln in out for w in (textwrap.wrap(ln, width, subsequent_indent="    ") or [""]))
 
 
 def status_summary(root: Path) -> str:

@@ -9,6 +9,7 @@ import click
 import typer
 from typer.core import TyperGroup
 
+from mdarqn_cli.cli.common import QuietOption, emit
 from mdarqn_cli.sweep import SweepResult, load_spec, member_rows, run_sweep
 from mdarqn_cli.sweep.local import default_workers
 
@@ -49,15 +50,21 @@ def run(
                                 "(default: the spec's `retries`, else 2).", show_default=False),
     member: list[str] = typer.Option([], "--member", "-m", metavar="MEMBER", help="Only this member (repeatable)."),
     json_: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    quiet: bool = QuietOption,
 ) -> None:
     """Create or resume every member; a failing member is retried, then reported, and the others go on.
-    Exit code 1 when any member finally failed."""
+    Exit code 1 when any member finally failed. --quiet: one JSON line per member attempt, then one with
+    the summary."""
     s = load_spec(spec, out)
-    if not json_:
+    if not (json_ or quiet):
         typer.echo(f"sweep {s.name}: {len(s.members)} members in {s.out} ({backend} backend)")
     result = run_sweep(s, backend=backend, workers=workers, address=address, retries=retries,
-                       members=member or None, echo=None if json_ else typer.echo)
-    if json_:
+                       members=member or None, echo=None if (json_ or quiet) else typer.echo,
+                       notify=(lambda ev: emit(ev, True)) if quiet else None)
+    if quiet:
+        emit({"event": "sweep_finished", "sweep": s.name, "out": str(s.out), "ok": result.ok,
+              "failed": result.failed, "members": result.rows}, True)
+    elif json_:
         print(json.dumps(result.rows, indent=1))
     else:
         _summary(result)
@@ -70,23 +77,41 @@ def _summary(result: SweepResult) -> None:
     from rich.table import Table
 
     t = Table(title=f"sweep {result.spec.name}: {result.spec.out}")
-    for col in ("member", "status", "attempts", "days", "seconds", "peak MiB", "error"):
-        t.add_column(col, justify="left" if col in ("member", "status", "error") else "right")
+    for col in ("member", "status", "attempts", "days", "seconds", "peak MiB"):
+        t.add_column(col, justify="left" if col in ("member", "status") else "right")
     for r in result.rows:
         t.add_row(r["name"], r["status"] if r["status"] == "done" else "FAILED", str(r["attempts"]),
                   f"{r['days_done']}/{r['days']}", "" if r["seconds"] is None else f"{r['seconds']:.0f}",
-                  "" if r["peak_rss_mb"] is None else f"{r['peak_rss_mb']:.0f}",
-                  "" if r["status"] == "done" else f"{r['error']} (log: {r['log']})")
-    Console().print(t)
+                  "" if r["peak_rss_mb"] is None else f"{r['peak_rss_mb']:.0f}")
+    console = Console()
+    console.print(t)
+    for r in result.rows:  # below the table, so that the table fits 80 columns whatever the error says
+        if r["status"] != "done":
+            console.print(f"{r['name']}: {r['error']} (log: {r['log']})", overflow="fold", markup=False,
+                          highlight=False)
     n_bad = len(result.failed)
     typer.echo(f"{len(result.rows) - n_bad} done, {n_bad} failed"
                + (f"; rerun the same command to resume: {', '.join(result.failed)}" if n_bad else ""))
 
 
+#: One character per day in `sweep status`: done, the letter of the stage a day is in, failed, not started.
+DAY_CHAR = {"done": "#", "-": "-", "collect": "c", "augment": "a", "learn": "l", "update_target": "u",
+            "evaluate": "e"}
+DAY_LEGEND = ("days: # done, - not started, ! failed, else the stage the day is in:\n"
+              "  c collect, a augment, l learn, u update_target, e evaluate; --wide: a column per day")
+
+
+def day_chars(cells: list[str]) -> str:
+    """`###l----------`: a member's days as one character each (see DAY_LEGEND)."""
+    return "".join("!" if c.startswith("FAILED") else DAY_CHAR.get(c, "?") for c in cells)
+
+
 @app.command("status")
 def status(spec: Path = typer.Argument(..., metavar="SPEC", help="A built-in sweep's name or a sweep spec YAML."),
            out: Path = OutOption,
-           json_: bool = typer.Option(False, "--json", help="Machine-readable.")) -> None:
+           json_: bool = typer.Option(False, "--json", help="Machine-readable."),
+           wide: bool = typer.Option(False, "--wide", help="One column per day (done, the stage a day is in, "
+                                     "FAILED:<stage>); the default fits 80 columns.")) -> None:
     """Members x days: done, the stage a day is in, FAILED:<stage>, or - (not started)."""
     s = load_spec(spec, out)
     rows = member_rows(s)
@@ -100,10 +125,19 @@ def status(spec: Path = typer.Argument(..., metavar="SPEC", help="A built-in swe
     t.add_column("member")
     t.add_column("state")
     t.add_column("days", justify="right")
-    for d in range(1, max(r["days_total"] for r in rows) + 1):
-        t.add_column(str(d))
+    n_days = max(r["days_total"] for r in rows)
+    if wide:
+        for d in range(1, n_days + 1):
+            t.add_column(str(d))
+    else:
+        t.add_column("1.." + str(n_days), no_wrap=True)
     for r in rows:
-        cells = r["cells"] + [""] * (max(x["days_total"] for x in rows) - len(r["cells"]))
+        cells = r["cells"] + [""] * (n_days - len(r["cells"]))
         state = r["state"] + (f": {r['error']}" if r["error"] else "")
-        t.add_row(r["name"], state, f"{r['days_done']}/{r['days_total']}", *cells)
-    Console(width=max(100, 40 + 8 * len(rows[0]["cells"]))).print(t)
+        t.add_row(r["name"], state, f"{r['days_done']}/{r['days_total']}",
+                  *(cells if wide else [day_chars(r["cells"])]))
+    if wide:
+        Console(width=max(100, 40 + 8 * len(rows[0]["cells"]))).print(t)
+        return
+    Console().print(t)
+    typer.echo(DAY_LEGEND)

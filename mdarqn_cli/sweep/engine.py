@@ -72,8 +72,12 @@ def _kill_hook() -> tuple[str, int] | None:
 
 def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = None, address: str | None = None,
               retries: int | None = None, members: list[str] | None = None,
-              echo: Callable[[str], None] | None = None) -> SweepResult:
-    """Create or resume every member (or the named `members`) with `backend`; never stops at a failure."""
+              echo: Callable[[str], None] | None = None,
+              notify: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+    """Create or resume every member (or the named `members`) with `backend`; never stops at a failure.
+
+    After every member attempt, `echo` gets a readable line and `notify` the event as a dict (for JSON lines).
+    """
     if backend not in BACKENDS:
         raise UserError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
     if workers is not None and workers < 1:
@@ -82,17 +86,28 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
     retries = spec.retries if retries is None else retries
     if retries < 0:
         raise UserError(f"--retries {retries}: expected >= 0")
+    ray_started = False
     if backend == "ray":
         from mdarqn_cli.sweep.ray_backend import preflight
 
         preflight(address)
+    created = not spec.out.exists()
     spec.out.mkdir(parents=True, exist_ok=True)
-    (spec.out / "logs").mkdir(exist_ok=True)
-    lock = CampaignLock(spec.out)
     try:
-        lock.acquire()
-    except CampaignLocked as e:
-        raise UserError(f"another `mdarqn sweep` is running this sweep: {e}") from None
+        if backend == "ray":
+            ray_started = _connect_and_check(spec.out, address, created)
+        (spec.out / "logs").mkdir(exist_ok=True)
+        lock = CampaignLock(spec.out)
+        try:
+            lock.acquire()
+        except CampaignLocked as e:
+            raise UserError(f"another `mdarqn sweep` is running this sweep: {e}") from None
+    except BaseException:
+        if ray_started:
+            import ray
+
+            ray.shutdown()
+        raise
     try:
         write_resolved(spec)
         sweep_run = uuid.uuid4().hex[:12]
@@ -114,7 +129,10 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
             kind = "member_finished" if result["status"] == "done" else "member_failed"
             append_sweep_event(spec.out, kind, member=result["name"], sweep_run=sweep_run, attempt=attempt,
                                error=result.get("error"), final=result.get("final"), seconds=result.get("seconds"),
-                               peak_rss_mb=result.get("peak_rss_mb"))
+                               peak_rss_mb=result.get("peak_rss_mb"), node=result.get("node"))
+            if notify:
+                notify({"event": kind, "member": result["name"], "attempt": attempt, "status": result["status"],
+                        "error": result.get("error"), "seconds": result.get("seconds")})
             if echo:
                 tail = "" if result["status"] == "done" else f": {result.get('error')}"
                 echo(f"{result['name']}: {result['status']} (attempt {attempt})" + tail)
@@ -144,6 +162,32 @@ def run_sweep(spec: SweepSpec, *, backend: str = "local", workers: int | None = 
         return SweepResult(spec=spec, rows=rows)
     finally:
         lock.release()
+        if ray_started:
+            import ray
+
+            ray.shutdown()
+
+
+def _connect_and_check(out: Path, address: str | None, created: bool) -> bool:
+    """Connect to Ray and check that every node sees `out`; on refusal remove `out` if this sweep made it
+    (and it is still empty). True when this call connected to Ray."""
+    from mdarqn_cli.sweep.ray_backend import check_nodes, connect
+
+    started = connect(address)
+    try:
+        check_nodes(out)
+    except BaseException:
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        if started:
+            import ray
+
+            ray.shutdown()
+        raise
+    return started
 
 
 def read_sweep_events(out: Path) -> list[dict[str, Any]]:

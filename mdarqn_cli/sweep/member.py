@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
+import sys
 import time
 import traceback
 from contextlib import contextmanager
@@ -28,6 +30,16 @@ EVENTS = "sweep_events.jsonl"
 def append_sweep_event(out: str | Path, event: str, **fields: Any) -> None:
     """One JSON line in `<out>/sweep_events.jsonl` (lines from several workers stay whole)."""
     append_event(Path(out), event, journal=EVENTS, **fields)
+
+
+def where() -> dict[str, Any]:
+    """The machine this process runs on: its host name, and the Ray node (id and IP) inside a Ray worker."""
+    info: dict[str, Any] = {"host": socket.gethostname()}
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        ctx = ray.get_runtime_context()
+        info.update(node_id=ctx.get_node_id(), node_ip=ray.util.get_node_ip_address())
+    return info
 
 
 class _KillOnce:
@@ -69,7 +81,9 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
 
     name, run = job["name"], Path(job["run"])
     t0 = time.monotonic()
-    append_sweep_event(job["out"], "member_attempt", member=name, pid=os.getpid(), sweep_run=job["sweep_run"])
+    here = where()
+    append_sweep_event(job["out"], "member_attempt", member=name, pid=os.getpid(), sweep_run=job["sweep_run"],
+                       **here)
     if job.get("threads"):
         import torch
 
@@ -102,4 +116,4 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
 
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux reports KiB
     return {"name": name, "status": "done", "days_run": ran, "days_done": days_done, "days": c.cfg.days,
-            "seconds": round(time.monotonic() - t0, 3), "peak_rss_mb": round(peak_mb, 1)}
+            "seconds": round(time.monotonic() - t0, 3), "peak_rss_mb": round(peak_mb, 1), "node": here}
