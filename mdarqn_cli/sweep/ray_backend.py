@@ -11,8 +11,10 @@ so no GL context or memory outlives a member.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
+import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
@@ -60,7 +62,9 @@ def connect(address: str | None) -> bool:
     if ray.is_initialized():
         return False
     try:
-        ray.init(address=address) if address else ray.init()
+        # WARNING: Ray's "connecting to ..." lines stay out of a refusal's one line and of --quiet's stderr
+        ray.init(address=address, logging_level=logging.WARNING) if address else ray.init(
+            logging_level=logging.WARNING)
     except (ConnectionError, RuntimeError, ValueError) as e:
         raise UserError(f"--address {address}: cannot reach a Ray cluster ({str(e).splitlines()[0]})"
                         if address else f"cannot start a local Ray ({str(e).splitlines()[0]})") from None
@@ -93,7 +97,7 @@ def probe_node(out: str, token_name: str, token: str) -> dict[str, Any]:
 
 def check_nodes(out: Path, timeout: float = PROBE_TIMEOUT_S) -> int:
     """Refuse (one UserError line) a sweep directory that some alive node cannot see and write at the same path,
-    or a node that runs another mdarqn version. Returns the number of nodes checked."""
+    or a node that runs another mdarqn version. Returns the number of nodes that answered."""
     import ray
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
@@ -104,17 +108,24 @@ def check_nodes(out: Path, timeout: float = PROBE_TIMEOUT_S) -> int:
         nodes = [n for n in ray.nodes() if n.get("Alive")]
         refs = [probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False),
                               name="mdarqn-sweep:probe").remote(str(out), token_name, token) for n in nodes]
-        try:
-            answers = ray.get(refs, timeout=timeout)
-        except ray.exceptions.GetTimeoutError:
-            raise UserError(f"--out {out}: not every Ray node answered the visibility check within {timeout:.0f} s"
-                            ) from None
-        except ray.exceptions.RayError as e:
-            raise UserError(f"--out {out}: the visibility check failed on a Ray node "
-                            f"({str(e).strip().splitlines()[-1][:200]})") from None
+        answers: list[dict[str, Any] | None] = []
+        end = time.monotonic() + timeout
+        for ref in refs:
+            try:
+                answers.append(ray.get(ref, timeout=max(1.0, end - time.monotonic())))
+            except ray.exceptions.TaskUnschedulableError:
+                answers.append(None)  # a node that died and is not yet marked dead: it runs no member either
+            except ray.exceptions.GetTimeoutError:
+                raise UserError(f"--out {out}: not every Ray node answered the visibility check within "
+                                f"{timeout:.0f} s") from None
+            except ray.exceptions.RayError as e:
+                raise UserError(f"--out {out}: the visibility check failed on a Ray node "
+                                f"({str(e).strip().splitlines()[-1][:200]})") from None
     finally:
         (out / token_name).unlink(missing_ok=True)
     for node, a in zip(nodes, answers, strict=True):
+        if a is None:
+            continue
         who = f"Ray node {node.get('NodeManagerAddress', '?')} ({a['host']})"
         if a["problem"]:
             raise UserError(f"--out {out}: {who} cannot use it ({a['problem']}): put the sweep directory on "
@@ -122,7 +133,7 @@ def check_nodes(out: Path, timeout: float = PROBE_TIMEOUT_S) -> int:
         if a["version"] != __version__:
             raise UserError(f"{who} runs mdarqn {a['version']}, this machine {__version__}: install the same "
                             f"version on every node")
-    return len(nodes)
+    return sum(a is not None for a in answers)
 
 
 def run_ray(jobs: list[dict[str, Any]], *, retries: int, resources: Callable[[dict[str, Any]], tuple[float, float]],
