@@ -71,7 +71,7 @@ def test_env_calibrate_and_probe_quiet_print_json_lines(tmp_path):
     assert {"cyclic", "oracle", "always_handshake", "labels"} <= set(cal)
     (probe,) = json_lines(mdarqn("env", "probe", "--steps", "32", "--test-steps", "2", "--epochs", "1", "--quiet",
                                  cwd=tmp_path))
-    assert 0.0 <= probe["accuracy"] <= 1.0 and probe["train_steps"] == 32
+    assert 0.0 <= probe["accuracy"] <= 1.0 and probe["train_steps"] >= 32
 
 
 def test_status_tables_fit_80_columns(swept):

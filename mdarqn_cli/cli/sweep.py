@@ -97,8 +97,8 @@ def _summary(result: SweepResult) -> None:
 #: One character per day in `sweep status`: done, the letter of the stage a day is in, failed, not started.
 DAY_CHAR = {"done": "#", "-": "-", "collect": "c", "augment": "a", "learn": "l", "update_target": "u",
             "evaluate": "e"}
-DAY_LEGEND = ("days: # done, - not started, ! failed, else the stage the day is in:\n"
-              "  c collect, a augment, l learn, u update_target, e evaluate; --wide: a column per day")
+DAY_LEGEND = ("days: # done, - not started, ! failed; a day in progress shows its stage:\n"
+              "  c collect, a augment, l learn, u update_target, e evaluate (--wide: more)")
 
 
 def day_chars(cells: list[str]) -> str:
