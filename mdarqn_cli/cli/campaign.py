@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import textwrap
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -168,10 +171,9 @@ def status(run: str = RunOption, json_: bool = typer.Option(False, "--json", hel
     typer.echo(fit_line(status_summary(c.run.root), console))
 
 
-def fit_line(line: str, console) -> str:
-    """`line` wrapped at " | " to the width of a terminal (or of $COLUMNS); one line for logs and pipes."""
-    import os
-
+def fit_line(line: str, console: Any) -> str:
+    """`line` wrapped at " | " to the width of a terminal (or of $COLUMNS, a rich Console's width); one line
+    for logs and pipes, which scripts grep."""
     if not (console.is_terminal or os.environ.get("COLUMNS")):
         return line
     width = console.width
@@ -184,8 +186,6 @@ def fit_line(line: str, console) -> str:
         else:
             cur = piece
     out.append(cur)
-    import textwrap
-
     return "\n".join(w for ln in out for w in (textwrap.wrap(ln, width, subsequent_indent="    ") or [""]))
 
 
