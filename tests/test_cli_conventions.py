@@ -111,7 +111,7 @@ def test_letters_and_day_characters():
 
 def test_bench_figures_against_an_unmeasured_peak_say_so():
     from mdarqn_cli.bench.peak import MIN_PEAK_SECONDS, peak_measured
-    from mdarqn_cli.bench.run import _mfu, _peak_figure, mark_mfu
+    from mdarqn_cli.bench.run import mark_mfu, mfu_figure, peak_figure
 
     assert not peak_measured(MIN_PEAK_SECONDS / 10)  # timed too briefly
     assert peak_measured(MIN_PEAK_SECONDS, 50.0, 100.0)
@@ -123,9 +123,9 @@ def test_bench_figures_against_an_unmeasured_peak_say_so():
             {"device": "cpu", "precision": "bf16", "reference": False, "gflops": 1.0, "mfu": 0.005}]
     mark_mfu(rows, peaks)
     assert [r["mfu_measured"] for r in rows] == [True, False, False]
-    assert [_mfu(r) for r in rows] == ["50.0%", "not measured", "not measured"]
-    assert _peak_figure(peaks["cpu"], "fp32") == "2 GFLOP/s"
-    assert _peak_figure(peaks["cpu"], "bf16") == "not measured (timed 0.10 ms)"
+    assert [mfu_figure(r) for r in rows] == ["50.0%", "not measured", "not measured"]
+    assert peak_figure(peaks["cpu"], "fp32") == "2 GFLOP/s"
+    assert peak_figure(peaks["cpu"], "bf16") == "not measured (timed 0.10 ms)"
 
 
 def test_summary_wraps_only_for_a_known_width():

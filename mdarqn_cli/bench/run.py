@@ -233,13 +233,15 @@ def run_bench(quick: bool = False, out: Path | None = None, progress=print, lear
     return res
 
 
-def _peak_figure(p: dict[str, Any], prec: str) -> str:
+def peak_figure(p: dict[str, Any], prec: str) -> str:
+    """A peak as printed: its GFLOP/s, or "not measured" with how briefly it was timed."""
     if not p.get(f"{prec}_measured", True):  # results written before the flag existed: as they were
         return f"not measured (timed {p[f'{prec}_seconds'] * 1e3:.2f} ms)"
     return f"{p[f'{prec}_gflops']:.0f} GFLOP/s"
 
 
-def _mfu(r: dict[str, Any]) -> str:
+def mfu_figure(r: dict[str, Any]) -> str:
+    """A row's MFU as printed: a percentage only where `mark_mfu` found it measured."""
     return f"{r['mfu'] * 100:.1f}%" if r.get("mfu_measured", r.get("mfu") is not None) else "not measured"
 
 
@@ -248,13 +250,13 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
     rows = [("load average (start / end)", f"{res['machine']['load_average'][0]:.2f} / "
              f"{res['machine']['load_average_end'][0]:.2f} on {res['machine']['cores']} cores")]
     for d, p in res["peak"].items():
-        rows.append((f"peak {d} fp32 / bf16 (matmul {p['n']})", " / ".join(_peak_figure(p, prec)
+        rows.append((f"peak {d} fp32 / bf16 (matmul {p['n']})", " / ".join(peak_figure(p, prec)
                                                                              for prec in ("fp32", "bf16"))))
     for r in res["learner"]:
         name = f"learner {r['model']} {'REFERENCE fp32' if r['reference'] else r['precision']} {r['device']}"
         extra = f", x{r['speedup_vs_reference']:.2f} vs ref" if "speedup_vs_reference" in r else ""
         rows.append((name, f"{r['updates_per_s']:.3f} upd/s, {r['samples_per_s']:.1f} samples/s, "
-                           f"MFU {_mfu(r)}{extra}"))
+                           f"MFU {mfu_figure(r)}{extra}"))
     for d in res["decision"]:
         rows.append((f"decision latency {d['precision']}, {d['threads']} thread(s)",
                      f"{d['median_ms']:.1f} ms median"))
