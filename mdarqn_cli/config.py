@@ -59,6 +59,7 @@ class LearnConfig:
     rms_decay: float = 0.95  # centred RMSProp: g = decay g + (1 - decay) dw, likewise g2
     rms_eps: float = 0.01  # inside the square root: w -= lr dw / sqrt(g2 - g^2 + eps)
     grad_clip: float = 5.0  # gradient entries clamped to [-grad_clip, grad_clip] (authors' MDARQN code)
+    optimizer: Literal["rmsprop", "adam"] = "rmsprop"  # "adam": a named deviation (issue 11, README)
     replay_capacity: int = 3750
     mini_buffer: int = 2000
     passes: int = 10

@@ -12,7 +12,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from mdarqn_cli.agent.agent import DualStreamAgent
-from mdarqn_cli.agent.learner import DQNRMSprop, StreamLearner
+from mdarqn_cli.agent.learner import DQNAdam, DQNRMSprop, StreamLearner
 from mdarqn_cli.agent.networks import MDARQNStream, MDQNStream, StreamOutput
 
 LR = 2.5e-4
@@ -315,6 +315,62 @@ def test_campaign_config_reaches_the_optimizer_and_the_clamp():
     assert first_step(0.95, 0.01, 0.5) == pytest.approx(by_hand(0.95, 0.01, 0.5), abs=1e-7)
     assert len({first_step(0.95, 0.01, 5.0), first_step(0.9, 0.01, 5.0), first_step(0.95, 1e-4, 5.0),
                 first_step(0.95, 0.01, 0.5)}) == 4
+
+
+def test_dqn_adam_matches_torch_adam_and_the_first_step_by_hand():
+    """`optimizer: adam` (issue 11's deviation): torch's own Adam is the independent reference; its first step
+    moves every weight by lr against the gradient's sign (g / sqrt(g2) = sign(dw) after bias correction)."""
+    torch.manual_seed(0)
+    w1 = nn.Parameter(torch.randn(5))
+    w2 = nn.Parameter(w1.detach().clone())
+    ours, theirs = DQNAdam([w1], lr=1e-3), torch.optim.Adam([w2], lr=1e-3)
+    start = w1.detach().clone()
+    for t in range(1, 6):
+        for w, opt in ((w1, ours), (w2, theirs)):
+            opt.zero_grad()
+            ((w - 0.3 * t) ** 2 * torch.arange(1.0, 6.0)).sum().backward()
+        if t == 1:
+            dw = w1.grad.detach().clone()
+        ours.param_groups[0]["t"] = t
+        ours.step()
+        theirs.step()
+        if t == 1:
+            torch.testing.assert_close(w1.detach(), start - 1e-3 * dw.sign(), rtol=0, atol=1e-7)
+        torch.testing.assert_close(w1.detach(), w2.detach(), rtol=1e-6, atol=1e-7)
+
+
+def test_adam_learner_resumes_bit_identically_and_differs_from_rmsprop():
+    """The learner sets Adam's t from its own update counter, which its state() carries: a learner loaded from
+    the state of one that made 2 updates makes the same third update; RMSProp's differs."""
+    def learner(opt: str) -> StreamLearner:
+        torch.manual_seed(0)
+        return StreamLearner(MDQNStream(), gamma=0.0, optimizer=opt)
+
+    a = learner("adam")
+    for i in range(2):
+        a.update(real_batch(i))
+    b = learner("adam")
+    b.load_state(a.state())
+    assert b.optimizer.param_groups[0]["t"] == 1 and b.updates == 2  # t comes from updates, not the group
+    a.update(real_batch(2))
+    b.update(real_batch(2))
+    assert all(torch.equal(x, y) for x, y in zip(params(a), params(b), strict=True))
+    assert a.optimizer.param_groups[0]["t"] == 3
+    c = learner("rmsprop")
+    for i in range(3):
+        c.update(real_batch(i))
+    assert not all(torch.equal(x, y) for x, y in zip(params(a), params(c), strict=True))
+
+
+def test_campaign_config_chooses_the_optimizer():
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.stages.common import build_agent
+
+    assert all(isinstance(lr.optimizer, DQNRMSprop) for lr in build_agent(resolve(None)).learners.values())
+    agent = build_agent(resolve(None, overrides=["learn.optimizer=adam", "precision=fp32"]))
+    assert all(isinstance(lr.optimizer, DQNAdam) for lr in agent.learners.values())
+    with pytest.raises(ValueError, match="optimizer"):
+        StreamLearner(MDQNStream(), optimizer="sgd")
 
 
 def test_learning_signs_by_hand():

@@ -51,7 +51,7 @@ class DualStreamAgent:
                  streams: tuple[str, ...] | list[str] = MODALITIES, fusion: str = "sum",
                  q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
-                 rms_eps: float = 0.01, grad_clip: float = 5.0) -> None:
+                 rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop") -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -61,6 +61,8 @@ class DualStreamAgent:
                            q_head_relu=bool(q_head_relu), loss_steps=loss_steps, lr=float(lr),
                            gamma=float(gamma), device=str(device), precision=precision, seed=int(seed),
                            rms_decay=float(rms_decay), rms_eps=float(rms_eps), grad_clip=float(grad_clip))
+        if optimizer != "rmsprop":  # the paper's optimiser leaves the metadata as it always was
+            self.config["optimizer"] = optimizer
         self.streams = streams
         self.model = model
         self.fusion = fusion
@@ -72,7 +74,7 @@ class DualStreamAgent:
                 net = make_stream(model, attention=attention, q_head_relu=q_head_relu)
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
-                                                  rms_eps=rms_eps, grad_clip=grad_clip)
+                                                  rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer)
 
     # --- acting and evaluation -------------------------------------------------------------------------
 

@@ -4,7 +4,9 @@ Per minibatch of (s, a, r, s'):
 
     y_t   = r + gamma * max_a' Q_target,t(s', a')          (target network, same time step t, no grad)
     loss  = sum over batch and steps t of Huber_1(Q_t(s, a) - y_t)
-    grads clamped element-wise to [-5, 5], then one centred RMSProp step (DQNRMSprop).
+    grads clamped element-wise to [-5, 5], then one centred RMSProp step (DQNRMSprop), or, as the named
+    deviation `optimizer: adam` (issue 11; the authors' later SocialDQN used Adam 2.5e-4), one Adam step
+    (DQNAdam).
 
 Huber with delta 1 is exactly "TD error clipped to [-1, 1]": its gradient is clip(delta, -1, 1).
 loss_steps="all" uses all 8 steps of MDARQN (authors' DARQN code), "last" step 8 only; MDQN has one.
@@ -25,6 +27,7 @@ import torch.nn.functional as F
 from torch import nn
 
 LOSS_STEPS: tuple[str, ...] = ("all", "last")
+OPTIMIZERS: tuple[str, ...] = ("rmsprop", "adam")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 
 
@@ -65,6 +68,48 @@ class DQNRMSprop(torch.optim.Optimizer):
                 g2.mul_(decay).addcmul_(dw, dw, value=1 - decay)
                 denom = (g2 - g * g).add_(eps).sqrt_()
                 p.addcdiv_(dw, denom, value=-lr)
+        return loss
+
+
+class DQNAdam(torch.optim.Optimizer):
+    """Adam (Kingma & Ba 2015) in the same two buffers as `DQNRMSprop`, so one save format holds either:
+
+        g  = b1 * g  + (1 - b1) * dw                   (first moment)
+        g2 = b2 * g2 + (1 - b2) * dw^2                 (second moment)
+        w -= lr * (g / (1 - b1^t)) / (sqrt(g2 / (1 - b2^t)) + eps)
+
+    t is the update number, which the caller sets as `group["t"]` before each step (the learner's update
+    counter, itself part of the saved state), so a resumed run continues bit-identically.
+    """
+
+    def __init__(self, params: Iterable[torch.Tensor], lr: float = 2.5e-4, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8) -> None:
+        if lr <= 0 or not all(0 <= b < 1 for b in betas) or eps <= 0:
+            raise ValueError(f"DQNAdam: bad hyper-parameters lr={lr} betas={betas} eps={eps}")
+        super().__init__(params, dict(lr=lr, betas=tuple(betas), eps=eps, t=1))
+
+    @torch.no_grad()
+    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        for group in self.param_groups:
+            lr, (b1, b2), eps, t = group["lr"], group["betas"], group["eps"], int(group["t"])
+            c1, c2 = 1 - b1 ** t, 1 - b2 ** t
+            for p in group["params"]:
+                if p.grad is None:
+                    continue
+                dw = p.grad
+                state = self.state[p]
+                if not state:
+                    state["g"] = torch.zeros_like(p)
+                    state["g2"] = torch.zeros_like(p)
+                g, g2 = state["g"], state["g2"]
+                g.mul_(b1).add_(dw, alpha=1 - b1)
+                g2.mul_(b2).addcmul_(dw, dw, value=1 - b2)
+                denom = (g2 / c2).sqrt_().add_(eps)
+                p.addcdiv_(g, denom, value=-lr / c1)
         return loss
 
 
@@ -111,13 +156,15 @@ class StreamLearner:
 
     def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
                  grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu",
-                 rms_decay: float = 0.95, rms_eps: float = 0.01) -> None:
+                 rms_decay: float = 0.95, rms_eps: float = 0.01, optimizer: str = "rmsprop") -> None:
         if loss_steps not in LOSS_STEPS:
             raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         if not 0 <= gamma <= 1:
             raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        if optimizer not in OPTIMIZERS:
+            raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
         self.device = torch.device(device)
         self.online = network.to(self.device)
         self.target = copy.deepcopy(self.online)
@@ -126,7 +173,9 @@ class StreamLearner:
         self.loss_steps = loss_steps
         self.grad_clip = float(grad_clip)
         self.precision = precision
-        self.optimizer = DQNRMSprop(self.online.parameters(), lr=lr, decay=rms_decay, eps=rms_eps)
+        self.optimizer: torch.optim.Optimizer = (
+            DQNRMSprop(self.online.parameters(), lr=lr, decay=rms_decay, eps=rms_eps) if optimizer == "rmsprop"
+            else DQNAdam(self.online.parameters(), lr=lr))
         self.updates = 0
 
     def autocast(self) -> torch.autocast:
@@ -202,6 +251,8 @@ class StreamLearner:
                 n_grad += p.grad.numel()
                 n_clamped += int((p.grad.abs() > self.grad_clip).sum())
                 p.grad.clamp_(-self.grad_clip, self.grad_clip)
+        for group in self.optimizer.param_groups:
+            group["t"] = self.updates + 1  # Adam's bias correction (DQNRMSprop ignores it)
         self.optimizer.step()
         self.updates += 1
         metrics["grad_clamped_fraction"] = n_clamped / max(n_grad, 1)

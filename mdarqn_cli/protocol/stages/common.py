@@ -49,7 +49,7 @@ def build_agent(cfg: CampaignConfig):
                            lr=cfg.learn.lr, gamma=cfg.learn.gamma, device=cfg.device,
                            precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"),
                            rms_decay=cfg.learn.rms_decay, rms_eps=cfg.learn.rms_eps,
-                           grad_clip=cfg.learn.grad_clip)
+                           grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):

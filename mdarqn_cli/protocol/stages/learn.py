@@ -50,7 +50,10 @@ def memory_days(cfg: CampaignConfig, day: int) -> list[int]:
 
 
 def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
-    return {**agent_slice(cfg), "learn": asdict(cfg.learn), "memory_days": memory_days(cfg, day)}
+    learn = asdict(cfg.learn)
+    if learn["optimizer"] == "rmsprop":  # the paper's: fingerprints from before the key existed still hold
+        del learn["optimizer"]
+    return {**agent_slice(cfg), "learn": learn, "memory_days": memory_days(cfg, day)}
 
 
 def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
