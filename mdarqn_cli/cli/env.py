@@ -117,6 +117,69 @@ def probe(
                    f"{report['seconds']:.0f} s")
 
 
+@app.command("dqn-probe")
+def dqn_probe(
+    configs: list[str] = typer.Option(["paper"], "--config", "-c", metavar="CONFIG",
+                                      help="Campaign config (file or built-in name) whose learner to try; repeat "
+                                           "to compare several on the same gathered steps."),
+    overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                        help="Override a config key in every config (repeatable)."),
+    steps: int = typer.Option(1500, "--steps", "-n", metavar="N", help="Day-1 steps gathered on training seeds."),
+    test_steps: int = typer.Option(300, "--test-steps", metavar="N", help="Test steps on held-out seeds."),
+    updates: int = typer.Option(300, "--updates", metavar="N", help="DQN updates of the stream."),
+    every: int = typer.Option(100, "--every", metavar="N", help="Score the held-out steps every N updates."),
+    stream: str = typer.Option("depth", "--stream", metavar="NAME", help="Which modality's stream: gray or depth."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED", help="Which training and held-out seeds."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON (a list, one report per config)."),
+    quiet: bool = QuietOption,
+) -> None:
+    """Does a campaign's DQN learner start to tell states apart on day 1? Gathers day-1 steps (uniform actions,
+    the world's real handshake outcomes), trains one stream with the config's own optimiser, penalty and loss
+    (gamma 0) and prints, every N updates, the held-out handshake AUC (0.5 blind, 1 separated) beside the greedy
+    policy's accuracy, TPR and FPR and the best constant action."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.constants import MODALITIES
+    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
+    from mdarqn_cli.errors import UserError
+    from mdarqn_cli.evaluation.dqn_probe import dqn_probe as run
+    from mdarqn_cli.evaluation.probe import TRAIN_BASE, gather
+
+    if stream not in MODALITIES:
+        raise UserError(f"--stream: expected one of {', '.join(MODALITIES)}, got {stream!r}")
+    if steps < 50 or test_steps < 1 or updates < 1 or every < 1:
+        raise UserError(f"need --steps >= 50, --test-steps, --updates, --every >= 1 (got {steps}, {test_steps}, "
+                        f"{updates}, {every})")
+    cfgs = [(c, resolve(c, overrides=overrides)) for c in configs]
+    sims = {repr(sorted(dict(cfg.env.sim).items())) for _, cfg in cfgs}
+    if len(sims) > 1:
+        raise UserError("--config: the configs simulate different worlds; compare learners on one world")
+    progress = RichProgress(quiet or as_json)
+    sim = dict(cfgs[0][1].env.sim)
+    episode = 25
+    with progress("dqn-probe: gather", total=(-(-steps // episode) + -(-test_steps // episode)) * episode) as b:
+        train = gather([TRAIN_BASE + 1000 * seed + k for k in range(-(-steps // episode))], episode,
+                       oracle_share=0.0, sim=sim, advance=b.advance)
+        test = gather(held_out_seeds(-(-test_steps // episode), seed), episode, sim=sim, advance=b.advance)
+    reports = []
+    for name, cfg in cfgs:
+        r = {"config": name, **run(cfg, updates=updates, every=every, stream=stream, seed=seed, data=(train, test),
+                                    progress=progress)}
+        reports.append(r)
+        if quiet:
+            emit(r, True)
+    if as_json:
+        typer.echo(json.dumps(reports, indent=2))
+    elif not quiet:
+        typer.echo(f"{stream} stream, {len(train.best)} day-1 steps ({reports[0]['train_handshake_successes']} "
+                   f"successful handshakes), {len(test.best)} held-out; best constant "
+                   f"{_v(reports[0]['best_constant_accuracy'])}")
+        typer.echo(f"{'config':<22}{'updates':>8}{'AUC':>7}{'acc':>7}{'TPR':>7}{'FPR':>7}  greedy W/L/V/S")
+        for r in reports:
+            for c in r["curve"]:
+                typer.echo(f"{r['config'][:21]:<22}{c['updates']:>8}{_v(c['handshake_auc']):>7}{_v(c['accuracy']):>7}"
+                           f"{_v(c['tpr']):>7}{_v(c['fpr']):>7}  {'/'.join(map(str, c['greedy_actions']))}")
+
+
 @app.command("speed")
 def speed(
     steps: int = typer.Option(200, "--steps", "-n", metavar="N", help="Decisions to time (8 rendered frames each)."),

@@ -37,6 +37,8 @@ class ProbeData:
     frames: dict[str, np.ndarray]  # modality -> [N, 8, 198, 198] (uint8 grey, uint16 depth mm)
     best: np.ndarray  # [N] int64
     acceptable: list[list[int]]
+    action: np.ndarray | None = None  # [N] int64: the behaviour's action at each step
+    success: np.ndarray | None = None  # [N] bool: that action was a handshake and it succeeded
 
 
 def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str) -> str:
@@ -51,6 +53,8 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
     depth = np.empty((n, FRAMES, CROP, CROP), np.uint16)
     best = np.empty(n, np.int64)
     acc = np.zeros((n, N_ACTIONS), bool)
+    action = np.empty(n, np.int64)
+    success = np.zeros(n, bool)
     k = 0
     try:
         for seed in seeds:
@@ -61,14 +65,15 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
                 depth[k] = obs["depth"][:, y0:y0 + CROP, x0:x0 + CROP]
                 best[k] = info["oracle"]["best"]
                 acc[k, info["oracle"]["acceptable"]] = True
-                k += 1
                 a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
-                obs, _, _, truncated, info = env.step(a)
+                obs, reward, _, truncated, info = env.step(a)
+                action[k], success[k] = a, reward > 0  # only a successful handshake pays (paper V-C)
+                k += 1
                 if truncated:
                     obs, info = env.reset()
     finally:
         env.close()
-    np.savez(out, gray=gray, depth=depth, best=best, acc=acc)
+    np.savez(out, gray=gray, depth=depth, best=best, acc=acc, action=action, success=success)
     return out
 
 
@@ -92,10 +97,13 @@ def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: di
                   "depth": np.concatenate([z["depth"] for z in loaded])}
         best = np.concatenate([z["best"] for z in loaded])
         acc = np.concatenate([z["acc"] for z in loaded])
-    return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc])
+        action = np.concatenate([z["action"] for z in loaded])
+        success = np.concatenate([z["success"] for z in loaded])
+    return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc],
+                     action=action, success=success)
 
 
-def _inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
+def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
     import torch
 
     from mdarqn_cli.data.augment import to_network_input
@@ -121,7 +129,7 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
         for start in range(0, n - batch + 1, batch):
             idx = np.sort(order[start:start + batch])
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-                logits = net(_inputs(data.frames[modality], modality, idx)).q[:, -1].float()
+                logits = net(inputs(data.frames[modality], modality, idx)).q[:, -1].float()
             loss = torch.nn.functional.cross_entropy(logits, labels[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -139,7 +147,7 @@ def predict(net: Any, data: ProbeData, modality: str, precision: str, batch: int
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
         for start in range(0, len(data.best), batch):
             idx = np.arange(start, min(start + batch, len(data.best)))
-            out.append(torch.softmax(net(_inputs(data.frames[modality], modality, idx)).q[:, -1].float(), -1))
+            out.append(torch.softmax(net(inputs(data.frames[modality], modality, idx)).q[:, -1].float(), -1))
     return torch.cat(out).numpy()
 
 
