@@ -407,3 +407,16 @@ def test_table1_paper_columns_carry_the_whole_of_table1(tmp_path):
     assert paper["MDARQN(Aug)"] == {"Accuracy": "0.952", "TPR": "0.905", "FPR": "0.0315", "Handshake ratio": "0.74"}
     assert paper["MDARQN"] == {"Accuracy": "0.913", "TPR": "0.827", "FPR": "0.0577", "Handshake ratio": "n/a"}
     assert paper["MDQN"] == {"Accuracy": "0.953", "TPR": "0.907", "FPR": "0.0309", "Handshake ratio": "0.48"}
+
+
+def test_the_summary_names_every_deviation_of_paper_sim():
+    """experiments/paper-sim.yaml departs from the paper three ways; the summary says each, paper.yaml none."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.report.rundata import RunData
+    from mdarqn_cli.report.summary import paper_setting_differences
+
+    def run(name: str) -> RunData:
+        return RunData(root=Path(name), config=resolve(name).to_dict(), days=[])
+
+    assert paper_setting_differences(run("paper")) == []
+    assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam", "loss on step 8 only"]

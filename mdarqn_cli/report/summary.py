@@ -30,7 +30,8 @@ def _letter(action: str) -> str:
 
 
 def paper_setting_differences(run: RunData) -> list[str]:
-    """How a campaign departs from the setting of the paper's Table I (both streams, attention, penalty 0.1)."""
+    """How a campaign departs from the setting of the paper's Table I (both streams, attention, penalty 0.1,
+    centred RMSProp, the loss at all 8 steps as the authors' code had it): e.g. experiments/paper-sim.yaml."""
     out = []
     if run.model == "mdarqn" and not run.attention:
         out.append("no attention")
@@ -38,6 +39,10 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"{'+'.join(run.streams)} only")
     if run.failure_penalty is not None and abs(run.failure_penalty - PAPER_PENALTY) > 1e-12:
         out.append(f"penalty {run.failure_penalty:g}")
+    if run.get("learn.optimizer", "rmsprop") != "rmsprop":
+        out.append(f"optimizer {run.get('learn.optimizer')}")
+    if run.model == "mdarqn" and run.get("agent.loss_steps", "all") != "all":
+        out.append("loss on step 8 only")
     return out
 
 
