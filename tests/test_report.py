@@ -410,13 +410,14 @@ def test_table1_paper_columns_carry_the_whole_of_table1(tmp_path):
 
 
 def test_the_summary_names_every_deviation_of_paper_sim():
-    """experiments/paper-sim.yaml departs from the paper three ways; the summary says each, paper.yaml none."""
+    """experiments/paper-sim.yaml departs from the paper two ways; the summary says each, paper.yaml none."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.report.rundata import RunData
     from mdarqn_cli.report.summary import paper_setting_differences
 
-    def run(name: str) -> RunData:
-        return RunData(root=Path(name), config=resolve(name).to_dict(), days=[])
+    def run(name: str, *sets: str) -> RunData:
+        return RunData(root=Path(name), config=resolve(name, overrides=list(sets)).to_dict(), days=[])
 
     assert paper_setting_differences(run("paper")) == []
-    assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam", "loss on step 8 only"]
+    assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam"]
+    assert paper_setting_differences(run("paper", "agent.loss_steps=last")) == ["loss on step 8 only"]

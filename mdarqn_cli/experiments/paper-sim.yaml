@@ -1,17 +1,15 @@
-# The paper's protocol with the two deviations the simulated world needs before it learns in 800 updates a day
-# (issue 11; README "Does the agent learn?", which holds the ablation that measured them):
+# The paper's protocol with the two deviations measured to help the simulated world's learner on day 1
+# (issue 11; README "Does the agent learn?" has the table and the command that made it):
 # - reward.failure_penalty 1, as in the authors' MDARQN learning code. At the paper's -0.1 a handshake pays on
-#   average above a 9 % success rate, so a network that only partly tells states apart offers its hand
-#   everywhere (measured: always handshake after 800 updates).
-# - learn.optimizer adam. The authors' centred RMSProp with eps 0.01 inside the root moves the trunk by
-#   lr * g / 0.1 with trunk gradients of 1e-6..5e-4: the network stays input-blind (measured: the held-out AUC
-#   of its handshake values 0.6-0.7 after 300 updates, against 0.8-0.87 with Adam).
-# - agent.loss_steps last: the Huber loss on step 8, the step the action is chosen from (the paper's text);
-#   the authors' code used all 8.
-# Everything else is paper.yaml: both streams, attention, augmentation, 800 updates a stream a day.
+#   average above a 9 % success rate, so the greedy policy offers its hand everywhere (always handshake after
+#   300 day-1 updates, and after 800 in an earlier run); at -1 the held-out handshake AUC after 300 updates is
+#   0.801 against the paper's 0.686 (`mdarqn env dqn-probe`, depth stream, 1,500 day-1 steps).
+# - learn.optimizer adam. The authors' centred RMSProp with eps 0.01 inside the root moves trunk weights by
+#   about lr * g / 0.1 with trunk gradients of 1e-6..5e-4. Adam reaches the same AUC sooner: 0.820 after 100
+#   updates against 0.744 (both at penalty 1; one seed, so a small effect).
+# Everything else is paper.yaml: both streams, attention, augmentation, the loss at all 8 steps, 800 updates
+# per stream a day. Not yet enough: the greedy policy of either still offers no hand after 300 updates.
 base: paper.yaml
-agent:
-  loss_steps: last
 learn:
   optimizer: adam
 reward:
