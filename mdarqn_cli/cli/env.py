@@ -173,11 +173,13 @@ def dqn_probe(
         typer.echo(f"{stream} stream, {len(train.best)} day-1 steps ({reports[0]['train_handshake_successes']} "
                    f"successful handshakes), {len(test.best)} held-out; best constant "
                    f"{_v(reports[0]['best_constant_accuracy'])}")
-        typer.echo(f"{'config':<22}{'updates':>8}{'AUC':>7}{'acc':>7}{'TPR':>7}{'FPR':>7}  greedy W/L/V/S")
+        typer.echo(f"{'config':<28}{'updates':>7}{'AUC':>6}{'acc':>6}{'TPR':>6}{'FPR':>6}  greedy W/L/V/S")
         for r in reports:
+            name = r["config"].removeprefix("ablations/")
+            name = name if len(name) <= 27 else "…" + name[-26:]  # the end tells ablations apart
             for c in r["curve"]:
-                typer.echo(f"{r['config'][:21]:<22}{c['updates']:>8}{_v(c['handshake_auc']):>7}{_v(c['accuracy']):>7}"
-                           f"{_v(c['tpr']):>7}{_v(c['fpr']):>7}  {'/'.join(map(str, c['greedy_actions']))}")
+                typer.echo(f"{name:<28}{c['updates']:>7}{_v(c['handshake_auc']):>6}{_v(c['accuracy']):>6}"
+                           f"{_v(c['tpr']):>6}{_v(c['fpr']):>6}  {'/'.join(map(str, c['greedy_actions']))}")
 
 
 @app.command("speed")
