@@ -33,6 +33,15 @@ def int_seed_for(seed: int, day: int, stage: str, worker: int = 0) -> int:
     return int(seed_sequence(seed, day, stage, worker).generate_state(2, np.uint64)[0] >> np.uint64(1))
 
 
+#: Episode seeds are drawn from worker indices above every real worker's (DESIGN section 3: streams never share).
+EPISODE_BASE = 1_000_000
+
+
+def episode_seed(seed: int, day: int, stage: str, episode: int) -> int:
+    """The simulator's reset seed for `episode` of a stage (collect, the test set, live evaluation)."""
+    return int_seed_for(seed, day, stage, EPISODE_BASE + episode)
+
+
 def torch_generator_for(seed: int, day: int, stage: str, worker: int = 0) -> torch.Generator:
     """A CPU torch generator for one stream."""
     g = torch.Generator()

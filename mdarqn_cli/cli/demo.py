@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -44,11 +43,9 @@ def summary(c) -> str:
     """Per day: collection, then Table I figures of the fused greedy policy and the live handshake ratio."""
     lines = ["day  steps  hs ok/fail  accuracy   TPR    FPR   hs ratio (live)"]
     for d in range(1, c.cfg.days + 1):
-        ev = c.run.stage_dir(d, "evaluate") / "metrics.json"
-        col = c.run.stage_dir(d, "collect") / "summary.json"
-        if not ev.exists() or not col.exists():
+        m, s = c.run.eval_metrics(d), c.run.collect_summary(d)
+        if m is None or s is None:
             continue
-        m, s = json.loads(ev.read_text()), json.loads(col.read_text())
         f, lv = m["test"]["fused"], m["live"]
         lines.append(f"{d:3d}  {s['steps']:5d}  {s['handshake_success']:4d}/{s['handshake_failure']:<5d} "
                      f"{_f(f['accuracy'])}  {_f(f['tpr'])}  {_f(f['fpr'])}  {_f(lv['handshake_ratio'])} "

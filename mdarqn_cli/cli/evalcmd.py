@@ -29,7 +29,12 @@ def eval_(day: int = typer.Option(None, "--day", "-d", metavar="DAY", help=f"Day
             raise UserError(f"no day has learned yet: run `mdarqn day run --day 1 --run {c.run.root}` first")
         day = learned[-1]
     _, done = c.run_stage("evaluate", day)
-    m = json.loads((c.run.stage_dir(day, "evaluate") / "metrics.json").read_text())
+    m = c.run.eval_metrics(day)
+    if m is None:
+        from mdarqn_cli.errors import DamagedArtifact
+
+        raise DamagedArtifact(f"{c.run.stage_dir(day, 'evaluate')}: its metrics.json is missing or unreadable; "
+                              f"run `mdarqn campaign verify --run {c.run.root}`")
     if quiet:
         print(json.dumps({"day": day, **done["metrics"]}))
         return

@@ -38,7 +38,7 @@ from mdarqn_cli.protocol.atomic import write_json
 from mdarqn_cli.protocol.checkpoint import collect_resume_point
 from mdarqn_cli.protocol.crashpoints import crash_point
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
-from mdarqn_cli.seeding import int_seed_for, rng_for
+from mdarqn_cli.seeding import episode_seed, rng_for
 
 NAME = "collect"
 COLLECT_THREADS = 1
@@ -131,7 +131,7 @@ def _episode(cfg, day, ep, span, env, agent, schedule, t0) -> Iterator[tuple[dic
 
     rng = rng_for(cfg.seed, day, NAME, ep)
     if cfg.env.kind == "sim":
-        obs, info = env.reset(seed=int_seed_for(cfg.seed, day, NAME, 1_000_000 + ep))
+        obs, info = env.reset(seed=episode_seed(cfg.seed, day, NAME, ep))
     else:  # a recorded world is positioned, not seeded
         obs, info = env.reset(options={"start": span[0]})
     for rec in interact(cfg, env, agent, rng, range(*span), lambda t: schedule(t0 + t), obs, info):

@@ -15,7 +15,7 @@ from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
 from mdarqn_cli.evaluation.metrics import handshake_ratio, table1_metrics
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
-from mdarqn_cli.seeding import int_seed_for, rng_for
+from mdarqn_cli.seeding import episode_seed, rng_for
 
 NAME = "evaluate"
 FORMAT = 1
@@ -102,7 +102,7 @@ def live_trials(ctx, agent) -> dict[str, Any]:
     counts = [0, 0, 0, 0]
     try:
         for ep, start in enumerate(range(0, n, e)):
-            obs, info = env.reset(seed=int_seed_for(cfg.seed, 0, "live", 1_000_000 + ep))
+            obs, info = env.reset(seed=episode_seed(cfg.seed, 0, "live", ep))
             for rec in interact(cfg, env, agent, rng_for(cfg.seed, 0, "live", ep), range(start, min(start + e, n)),
                                 lambda t: 0.0, obs, info):
                 steps += 1

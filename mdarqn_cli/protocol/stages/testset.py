@@ -16,7 +16,7 @@ from typing import Any
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import ACTIONS, HANDSHAKE, N_ACTIONS
 from mdarqn_cli.protocol.stages.common import make_sim
-from mdarqn_cli.seeding import int_seed_for, rng_for
+from mdarqn_cli.seeding import episode_seed, rng_for
 
 NAME = "testset"
 FORMAT = 2
@@ -46,7 +46,7 @@ def run(ctx) -> dict[str, Any]:
                 ctx.progress("test set", total=n) as bar:
             for ep, start in enumerate(range(0, n, e)):
                 rng = rng_for(cfg.seed, 0, NAME, ep)
-                obs, info = env.reset(seed=int_seed_for(cfg.seed, 0, NAME, 1_000_000 + ep))
+                obs, info = env.reset(seed=episode_seed(cfg.seed, 0, NAME, ep))
                 for t in range(start, min(start + e, n)):
                     action = int(rng.integers(0, 4))
                     nxt, reward, _, _, nxt_info = env.step(action)
