@@ -8,7 +8,8 @@
 #   about lr * g / 0.1 with trunk gradients of 1e-6..5e-4. Adam reaches the same AUC sooner: 0.820 after 100
 #   updates against 0.744 (both at penalty 1; one seed, so a small effect).
 # Everything else is paper.yaml: both streams, attention, augmentation, the loss at all 8 steps, 800 updates
-# per stream a day. Not yet enough: the greedy policy of either still offers no hand after 300 updates.
+# per stream a day. Its greedy policy offers its first correct hands at about 750 day-1 updates and reaches TPR
+# 0.596 at FPR 0.053 by 1,500 (`env dqn-probe -c paper-sim --updates 1500`).
 base: paper.yaml
 learn:
   optimizer: adam
