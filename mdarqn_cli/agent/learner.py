@@ -31,7 +31,32 @@ OPTIMIZERS: tuple[str, ...] = ("rmsprop", "adam")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 
 
-class DQNRMSprop(torch.optim.Optimizer):
+class TwoBufferOptimizer(torch.optim.Optimizer):
+    """The loop both optimisers share: per parameter with a gradient, two running buffers "g" and "g2"
+    (zeros at the first step; the agent's save format holds them), then `move`."""
+
+    @torch.no_grad()
+    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        for group in self.param_groups:
+            for p in group["params"]:
+                if p.grad is None:
+                    continue
+                state = self.state[p]
+                if not state:
+                    state["g"] = torch.zeros_like(p)
+                    state["g2"] = torch.zeros_like(p)
+                self.move(p, p.grad, state["g"], state["g2"], group)
+        return loss
+
+    def move(self, p: torch.Tensor, dw: torch.Tensor, g: torch.Tensor, g2: torch.Tensor, group: dict) -> None:
+        raise NotImplementedError
+
+
+class DQNRMSprop(TwoBufferOptimizer):
     """DeepMind's centred RMSProp (dqn/NeuralQLearner.lua), eps inside the square root:
 
         g  = decay * g  + (1 - decay) * dw
@@ -47,31 +72,14 @@ class DQNRMSprop(torch.optim.Optimizer):
             raise ValueError(f"DQNRMSprop: bad hyper-parameters lr={lr} decay={decay} eps={eps}")
         super().__init__(params, dict(lr=lr, decay=decay, eps=eps))
 
-    @torch.no_grad()
-    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
-        for group in self.param_groups:
-            lr, decay, eps = group["lr"], group["decay"], group["eps"]
-            for p in group["params"]:
-                if p.grad is None:
-                    continue
-                dw = p.grad
-                state = self.state[p]
-                if not state:
-                    state["g"] = torch.zeros_like(p)
-                    state["g2"] = torch.zeros_like(p)
-                g, g2 = state["g"], state["g2"]
-                g.mul_(decay).add_(dw, alpha=1 - decay)
-                g2.mul_(decay).addcmul_(dw, dw, value=1 - decay)
-                denom = (g2 - g * g).add_(eps).sqrt_()
-                p.addcdiv_(dw, denom, value=-lr)
-        return loss
+    def move(self, p: torch.Tensor, dw: torch.Tensor, g: torch.Tensor, g2: torch.Tensor, group: dict) -> None:
+        decay = group["decay"]
+        g.mul_(decay).add_(dw, alpha=1 - decay)
+        g2.mul_(decay).addcmul_(dw, dw, value=1 - decay)
+        p.addcdiv_(dw, (g2 - g * g).add_(group["eps"]).sqrt_(), value=-group["lr"])
 
 
-class DQNAdam(torch.optim.Optimizer):
+class DQNAdam(TwoBufferOptimizer):
     """Adam (Kingma & Ba 2015) in the same two buffers as `DQNRMSprop`, so one save format holds either:
 
         g  = b1 * g  + (1 - b1) * dw                   (first moment)
@@ -88,29 +96,12 @@ class DQNAdam(torch.optim.Optimizer):
             raise ValueError(f"DQNAdam: bad hyper-parameters lr={lr} betas={betas} eps={eps}")
         super().__init__(params, dict(lr=lr, betas=tuple(betas), eps=eps, t=1))
 
-    @torch.no_grad()
-    def step(self, closure: Callable[[], torch.Tensor] | None = None) -> torch.Tensor | None:
-        loss = None
-        if closure is not None:
-            with torch.enable_grad():
-                loss = closure()
-        for group in self.param_groups:
-            lr, (b1, b2), eps, t = group["lr"], group["betas"], group["eps"], int(group["t"])
-            c1, c2 = 1 - b1 ** t, 1 - b2 ** t
-            for p in group["params"]:
-                if p.grad is None:
-                    continue
-                dw = p.grad
-                state = self.state[p]
-                if not state:
-                    state["g"] = torch.zeros_like(p)
-                    state["g2"] = torch.zeros_like(p)
-                g, g2 = state["g"], state["g2"]
-                g.mul_(b1).add_(dw, alpha=1 - b1)
-                g2.mul_(b2).addcmul_(dw, dw, value=1 - b2)
-                denom = (g2 / c2).sqrt_().add_(eps)
-                p.addcdiv_(g, denom, value=-lr / c1)
-        return loss
+    def move(self, p: torch.Tensor, dw: torch.Tensor, g: torch.Tensor, g2: torch.Tensor, group: dict) -> None:
+        (b1, b2), t = group["betas"], int(group["t"])
+        g.mul_(b1).add_(dw, alpha=1 - b1)
+        g2.mul_(b2).addcmul_(dw, dw, value=1 - b2)
+        denom = (g2 / (1 - b2 ** t)).sqrt_().add_(group["eps"])
+        p.addcdiv_(g, denom, value=-group["lr"] / (1 - b1 ** t))
 
 
 def learning_signs(q: torch.Tensor, attention: torch.Tensor | None) -> dict[str, float]:
