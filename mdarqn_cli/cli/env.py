@@ -139,10 +139,9 @@ def dqn_probe(
     policy's accuracy, TPR and FPR and the best constant action."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.constants import MODALITIES
-    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
     from mdarqn_cli.errors import UserError
+    from mdarqn_cli.evaluation.dqn_probe import day_one_data
     from mdarqn_cli.evaluation.dqn_probe import dqn_probe as run
-    from mdarqn_cli.evaluation.probe import TRAIN_BASE, gather
 
     if stream not in MODALITIES:
         raise UserError(f"--stream: expected one of {', '.join(MODALITIES)}, got {stream!r}")
@@ -154,12 +153,7 @@ def dqn_probe(
     if len(sims) > 1:
         raise UserError("--config: the configs simulate different worlds; compare learners on one world")
     progress = RichProgress(quiet or as_json)
-    sim = dict(cfgs[0][1].env.sim)
-    episode = 25
-    with progress("dqn-probe: gather", total=(-(-steps // episode) + -(-test_steps // episode)) * episode) as b:
-        train = gather([TRAIN_BASE + 1000 * seed + k for k in range(-(-steps // episode))], episode,
-                       oracle_share=0.0, sim=sim, advance=b.advance)
-        test = gather(held_out_seeds(-(-test_steps // episode), seed), episode, sim=sim, advance=b.advance)
+    train, test = day_one_data(dict(cfgs[0][1].env.sim), steps, test_steps, seed=seed, progress=progress)
     reports = []
     for name, cfg in cfgs:
         r = {"config": name, **run(cfg, updates=updates, every=every, stream=stream, seed=seed, data=(train, test),

@@ -68,6 +68,20 @@ def q_values(learner: Any, data: ProbeData, stream: str, batch: int = 50) -> np.
     return torch.cat(out).numpy()
 
 
+def day_one_data(sim: dict, train_steps: int, test_steps: int, *, seed: int = 0, episode: int = 25,
+                 workers: int = 2, progress: Callable[..., Any] | None = None) -> tuple[ProbeData, ProbeData]:
+    """Day-1 steps (uniform actions) on training seeds, and test steps on calibration's held-out seeds."""
+    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
+
+    bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
+    n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
+    with bar("dqn-probe: gather", total=(n_train + n_test) * episode) as b:
+        train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, oracle_share=0.0,
+                       sim=sim, workers=workers, advance=b.advance)
+        test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance)
+    return train, test
+
+
 def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updates: int = 300, every: int = 100,
               stream: str = "depth", seed: int = 0, episode: int = 25, workers: int = 2,
               data: tuple[ProbeData, ProbeData] | None = None,
@@ -78,21 +92,13 @@ def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updat
 
     from mdarqn_cli.agent.learner import StreamLearner
     from mdarqn_cli.agent.networks import make_stream
-    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
     from mdarqn_cli.protocol.stages.common import resolved_precision
     from mdarqn_cli.seeding import int_seed_for
 
     t0 = time.monotonic()
+    train, test = data if data is not None else day_one_data(dict(cfg.env.sim), train_steps, test_steps, seed=seed,
+                                                              episode=episode, workers=workers, progress=progress)
     bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
-    sim = dict(cfg.env.sim)
-    if data is None:
-        n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
-        with bar("dqn-probe: gather", total=(n_train + n_test) * episode) as b:
-            train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, oracle_share=0.0,
-                           sim=sim, workers=workers, advance=b.advance)
-            test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance)
-    else:
-        train, test = data
     rewards = day_one_rewards(train, cfg.reward.failure_penalty)
     precision = resolved_precision(cfg)
     with torch.random.fork_rng(devices=[]):
