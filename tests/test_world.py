@@ -194,3 +194,17 @@ def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     assert min(held_out_seeds(24, 0)) > TRAIN_BASE + 96
     assert r["accuracy"] > r["best_constant_accuracy"]
     assert set(r["per_stream"]) == {"gray", "depth"}
+
+
+def test_the_probe_scores_each_rule_on_the_steps_it_decided():
+    """Hand-made steps: rule 1 twice (one right), rule 6 once (right), no rule 3 step (None, not 0)."""
+    import numpy as np
+
+    from mdarqn_cli.evaluation.probe import ProbeData, per_rule
+
+    data = ProbeData(frames={}, best=np.array([3, 3, 0]), acceptable=[[3], [3], [0]], rule=np.array([1, 1, 6]))
+    out = per_rule(np.array([3, 2, 0]), data)
+    assert out["1"] == {"cue": "hand held out", "steps": 2, "accuracy": 0.5}
+    assert out["6"]["accuracy"] == 1.0 and out["6"]["steps"] == 1
+    assert out["3"] == {"cue": "facing, near", "steps": 0, "accuracy": None}
+    assert set(out) == {"1", "2", "3", "4", "5", "6"}

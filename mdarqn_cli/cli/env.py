@@ -110,9 +110,12 @@ def probe(
         typer.echo(json.dumps(report, indent=2))
     else:
         per = "  ".join(f"{m}: {_v(x['accuracy'])}" for m, x in report["per_stream"].items())
+        rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
+                          for r, x in report["per_rule"].items())
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
                    f"best constant {_v(report['best_constant_accuracy'])}\n"
-                   f"per stream {per}\n{report['train_steps']} training / {report['test_steps']} held-out steps, "
+                   f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
+                   f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
                    f"{report['updates_per_stream']} updates per stream ({report['precision']}), "
                    f"{report['seconds']:.0f} s")
 

@@ -39,6 +39,7 @@ class ProbeData:
     acceptable: list[list[int]]
     action: np.ndarray | None = None  # [N] int64: the behaviour's action at each step
     success: np.ndarray | None = None  # [N] bool: that action was a handshake and it succeeded
+    rule: np.ndarray | None = None  # [N] int64: which of task.py's rules (1-6) decided the label
 
 
 def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str) -> str:
@@ -55,6 +56,7 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
     acc = np.zeros((n, N_ACTIONS), bool)
     action = np.empty(n, np.int64)
     success = np.zeros(n, bool)
+    rule = np.zeros(n, np.int64)
     k = 0
     try:
         for seed in seeds:
@@ -63,7 +65,7 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
             for _ in range(episode):
                 gray[k] = obs["gray"][:, y0:y0 + CROP, x0:x0 + CROP]
                 depth[k] = obs["depth"][:, y0:y0 + CROP, x0:x0 + CROP]
-                best[k] = info["oracle"]["best"]
+                best[k], rule[k] = info["oracle"]["best"], info["rule"]
                 acc[k, info["oracle"]["acceptable"]] = True
                 a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
                 obs, reward, _, truncated, info = env.step(a)
@@ -73,7 +75,7 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
                     obs, info = env.reset()
     finally:
         env.close()
-    np.savez(out, gray=gray, depth=depth, best=best, acc=acc, action=action, success=success)
+    np.savez(out, gray=gray, depth=depth, best=best, acc=acc, action=action, success=success, rule=rule)
     return out
 
 
@@ -99,8 +101,9 @@ def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: di
         acc = np.concatenate([z["acc"] for z in loaded])
         action = np.concatenate([z["action"] for z in loaded])
         success = np.concatenate([z["success"] for z in loaded])
+        rule = np.concatenate([z["rule"] for z in loaded])
     return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc],
-                     action=action, success=success)
+                     action=action, success=success, rule=rule)
 
 
 def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
@@ -157,6 +160,19 @@ def scores(chosen: np.ndarray, acceptable: list[list[int]]) -> dict[str, float |
     return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"]}
 
 
+def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
+    """Accuracy of `chosen` on the steps each oracle rule decided (task.py's rules 1-6): which cue the
+    network has not learnt to see. Keys are the rule numbers as strings (JSON objects)."""
+    from mdarqn_cli.envs.sim.task import RULE_NAMES
+
+    out: dict[str, dict[str, Any]] = {}
+    for r, name in RULE_NAMES.items():
+        idx = np.nonzero(data.rule == r)[0]
+        hits = sum(int(chosen[i]) in data.acceptable[i] for i in idx)
+        out[str(r)] = {"cue": name, "steps": len(idx), "accuracy": hits / len(idx) if len(idx) else None}
+    return out
+
+
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
           sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
@@ -190,6 +206,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     report.update({
         "best_constant_accuracy": max(constants.values()),
         "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
+        "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "seconds": round(time.monotonic() - t0, 1),
     })

@@ -15,6 +15,7 @@ import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import ACTIONS, FRAMES, HEIGHT, WIDTH
+from mdarqn_cli.envs.sim.task import RULE_NAMES
 from mdarqn_cli.errors import UserError
 
 THUMB = (WIDTH // 2, HEIGHT // 2)
@@ -26,10 +27,6 @@ def depth_to_grey(depth: np.ndarray, near_mm: int, far_mm: int) -> np.ndarray:
     """Depth in mm as a picture: near = bright, far = dark, no reading = black."""
     v = 255.0 - (depth.astype(np.float32) - near_mm) / (far_mm - near_mm) * 200.0
     return np.where(depth > 0, np.clip(v, 40, 255), 0).astype(np.uint8)
-
-
-RULE_NAMES = {1: "hand held out", 2: "photo", 3: "facing, near", 4: "walking by", 5: "not facing",
-              6: "nobody to engage"}
 
 
 def _cue_text(c: dict) -> str:

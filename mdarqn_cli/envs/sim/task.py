@@ -87,6 +87,10 @@ RULES: dict[int, dict] = {
     6: {"acceptable": [WAIT], "best": WAIT},
 }
 
+#: A few words per rule, for contact sheets and the probe's per-rule scores.
+RULE_NAMES: dict[int, str] = {1: "hand held out", 2: "photo", 3: "facing, near", 4: "walking by", 5: "not facing",
+                              6: "nobody to engage"}
+
 
 def oracle(cues: list[Cue], cfg: SimConfig) -> dict:
     """Socially acceptable actions and the best one (the module docstring's rules)."""
