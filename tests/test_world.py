@@ -170,6 +170,12 @@ def test_labels_are_neither_rare_nor_trivial_and_rewards_prefer_them(walk):
     assert c["handshake_reward_when_labelled"] >= 0.6
     assert c["handshake_reward_otherwise"] <= 0.0
     assert c["look_wave_states"] >= 50 and c["look_wave_return_gain"] > 0.0
+    # Where waiting is best, its gains over waving and looking are measured on the same states; a return
+    # difference over 30 steps is bounded by 30 * (1 + penalty) (paper V-C: +1 or -penalty per step).
+    assert c["wait_states"] >= 50 and len(gains.wait_over_wave) == len(gains.wait_over_look) == c["wait_states"]
+    bound = 30 * (1 + 0.1)
+    assert all(abs(g) <= bound for g in gains.wait_over_wave + gains.wait_over_look)
+    assert c["wait_gain_over_wave_se"] > 0.0
 
 
 def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():

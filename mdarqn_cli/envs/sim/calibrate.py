@@ -12,8 +12,11 @@ Everything runs on held-out world seeds (`held_out_seeds`), never the seeds camp
   from a segmentation pass, so occlusion by furniture and limbs counts; the cues of those seen are exact)
   applying the volunteers' rules, scored against the oracle, whose notion of "in view" is geometric.
 - **Consistency** of reward and labels: the mean handshake reward where the label is handshake and where it
-  is not, and the mean 30-step return gain of the labelled action over waiting in look/wave states, each
-  continuation played by the oracle policy from the same snapshot of the world.
+  is not, the mean 30-step return gain of the labelled action over waiting in look/wave states, and, in
+  states whose best action is waiting (a photo, a conversation, nobody to engage), the gain of waiting over
+  waving and over looking. Each continuation is played by the oracle policy from the same snapshot of the
+  world. A return-maximising learner can only learn to wait where waiting pays: where that gain is about 0,
+  a gesture is free and "always wave" is as good in return as the labels.
 """
 
 from __future__ import annotations
@@ -161,39 +164,62 @@ def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (Soc
 
 
 class ReturnGains:
-    """A `uniform_states` visitor: at every `every`-th look/wave state, the `horizon`-step return of the
-    labelled action minus that of waiting, both continuations played by the oracle from one snapshot."""
+    """A `uniform_states` visitor, every continuation played by the oracle from one snapshot:
+    - at every `every`-th look/wave state, the `horizon`-step return of the labelled action minus that of
+      waiting (`gains`);
+    - at every `wait_every`-th state whose best action is waiting, the return of waiting minus that of waving
+      (`wait_over_wave`) and minus that of looking (`wait_over_look`)."""
 
-    def __init__(self, horizon: int = 30, every: int = 3) -> None:
-        self.horizon, self.every = horizon, every
+    def __init__(self, horizon: int = 30, every: int = 3, wait_every: int = 3) -> None:
+        self.horizon, self.every, self.wait_every = horizon, every, wait_every
         self.gains: list[float] = []
-        self._seen = 0
+        self.wait_over_wave: list[float] = []
+        self.wait_over_look: list[float] = []
+        self._seen = {LOOK: 0, WAIT: 0}
+
+    def _returns(self, env, actions: tuple[int, ...]) -> list[float]:  # noqa: ANN001 (SocialInteractionEnv)
+        snap = env.snapshot()
+        out = []
+        for a in actions:
+            out.append(_oracle_return(env, a, self.horizon))
+            env.restore(snap)
+        return out
 
     def __call__(self, env, info: dict) -> None:  # noqa: ANN001 (SocialInteractionEnv)
         best = int(info["oracle"]["best"])
-        if best not in (LOOK, WAVE):
+        kind = LOOK if best in (LOOK, WAVE) else WAIT if best == WAIT else None
+        if kind is None:
             return
-        self._seen += 1
-        if self._seen % self.every:
+        self._seen[kind] += 1
+        if self._seen[kind] % (self.every if kind == LOOK else self.wait_every):
             return
-        snap = env.snapshot()
-        labelled = _oracle_return(env, best, self.horizon)
-        env.restore(snap)
-        waited = _oracle_return(env, WAIT, self.horizon)
-        env.restore(snap)
-        self.gains.append(labelled - waited)
+        if kind == LOOK:
+            labelled, waited = self._returns(env, (best, WAIT))
+            self.gains.append(labelled - waited)
+        else:
+            waited, waved, looked = self._returns(env, (WAIT, WAVE, LOOK))
+            self.wait_over_wave.append(waited - waved)
+            self.wait_over_look.append(waited - looked)
+
+
+def _se(v: list[float]) -> float | None:
+    """Standard error of the mean."""
+    return float(np.std(v) / np.sqrt(len(v))) if v else None
 
 
 def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
-    """Do the rewards prefer the labels? The handshake reward where labelled and where not, and the mean
-    return gain of the labelled action over waiting in look/wave states."""
+    """Do the rewards prefer the labels? The handshake reward where labelled and where not, the mean return
+    gain of the labelled action over waiting in look/wave states, and of waiting over waving and over
+    looking in states whose best action is waiting."""
     hs = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE in i["oracle"]["acceptable"]]
     other = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE not in i["oracle"]["acceptable"]]
     mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
     return {"handshake_reward_when_labelled": mean(hs), "handshake_reward_otherwise": mean(other),
-            "look_wave_return_gain": mean(gains.gains),
-            "look_wave_return_gain_se": float(np.std(gains.gains) / np.sqrt(len(gains.gains))) if gains.gains else None,
+            "look_wave_return_gain": mean(gains.gains), "look_wave_return_gain_se": _se(gains.gains),
             "look_wave_states": len(gains.gains),
+            "wait_gain_over_wave": mean(gains.wait_over_wave), "wait_gain_over_wave_se": _se(gains.wait_over_wave),
+            "wait_gain_over_look": mean(gains.wait_over_look), "wait_gain_over_look_se": _se(gains.wait_over_look),
+            "wait_states": len(gains.wait_over_wave),
             "horizon": gains.horizon}
 
 
