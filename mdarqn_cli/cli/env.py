@@ -80,9 +80,10 @@ def calibration_table(r: dict) -> str:
               f"  handshake reward otherwise       {_v(con['handshake_reward_otherwise'])}   [<= 0]",
               f"  look/wave return gain over wait  {_v(con['look_wave_return_gain'])} "
               f"+- {_v(con.get('look_wave_return_gain_se'))}   [>= 0.05]",
-              f"  where waiting is best ({con.get('wait_states', 0)} states), its return gain:",
-              f"    over waving  {_v(con.get('wait_gain_over_wave'))} +- {_v(con.get('wait_gain_over_wave_se'))}"
-              f"   over looking  {_v(con.get('wait_gain_over_look'))} +- {_v(con.get('wait_gain_over_look_se'))}"
+              f"  where waiting is best ({con.get('wait_states', 0)} states), its return gain",
+              f"    over waving   {_v(con.get('wait_gain_over_wave'))} +- {_v(con.get('wait_gain_over_wave_se'))}"
+              "   [> 0, else a gesture is free]",
+              f"    over looking  {_v(con.get('wait_gain_over_look'))} +- {_v(con.get('wait_gain_over_look_se'))}"
               "   [> 0, else a gesture is free]",
               f"{r.get('seconds', 0):.0f} s"]
     return "\n".join(lines)
