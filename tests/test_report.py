@@ -28,6 +28,7 @@ from mdarqn_cli.report.tables import (
     evaluation_table,
     learning_table,
     mean_std,
+    ordering,
     penalty_groups,
     penalty_table,
     table1,
@@ -340,6 +341,19 @@ def test_table1_mean_and_sample_std_over_seeds_beside_the_paper(tmp_path):
     assert mdqn["Handshake ratio (paper)"] == "0.48" and mdqn["Evaluated day"] == "1-2"
     noaug = t.row("MDARQN")
     assert noaug["Seeds (n)"] == "1" and noaug["Accuracy"] == "0.750"
+
+
+def test_the_sweep_report_states_the_ordering_found_beside_the_papers(tmp_path):
+    """Issue 11 item 6: the rows ranked by mean accuracy (0.8, 0.75, 0.6 as hand-computed above) and by live
+    handshake ratio, next to the paper's ranking of the same rows (Table I: 0.953 > 0.952 > 0.913)."""
+    sweep = make_sweep(tmp_path)
+    members = [read_run(d) for d in sorted(sweep.iterdir()) if d.is_dir()]
+    text = ordering(members)
+    assert text.startswith("Accuracy: found MDARQN(Aug) 0.800 > MDARQN 0.750 > MDQN 0.600; "
+                           "the paper MDQN 0.953 > MDARQN(Aug) 0.952 > MDARQN 0.913.")
+    assert "Handshake ratio: found " in text and "the paper MDARQN(Aug) 0.740 > MDQN 0.480." in text
+    assert "Ordering. Accuracy: found MDARQN(Aug) 0.800" in report_sweep(sweep).read_text()
+    assert ordering(members[:1]) is None  # one row: nothing to order
 
 
 def test_sweep_report_has_table1_and_no_fig5_without_penalties(tmp_path):

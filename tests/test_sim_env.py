@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
-from mdarqn_cli.constants import FRAMES, HANDSHAKE, HEIGHT, WAIT, WIDTH  # noqa: E402
+from mdarqn_cli.constants import CROP, FRAMES, HANDSHAKE, HEIGHT, WAIT, WIDTH  # noqa: E402
 from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv  # noqa: E402
 from mdarqn_cli.envs.sim.people import ENGAGED  # noqa: E402
 from mdarqn_cli.errors import UserError  # noqa: E402
@@ -153,8 +153,16 @@ def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
             p.face_point, p.engagement, p.timer, p.joints = np.zeros(2), 0.3, 50, np.zeros(8)
             p.ready = ready
             obs, _, _, _, info = e.step(WAIT)
-            centre = obs["depth"][-1][:, WIDTH // 2 - 60: WIDTH // 2 + 60]
-            nearest[ready] = int(centre[centre > 0].min())
+            # The network's view: the 198x198 centre crop. The offered hand must show in its middle third,
+            # at about the camera's height (it was raised to the crop's top edge before), and within the
+            # sensor's range at this distance.
+            top, left = (HEIGHT - CROP) // 2, (WIDTH - CROP) // 2
+            crop = obs["depth"][-1][top:top + CROP, left:left + CROP].astype(int)
+            nearest[ready] = int(crop[crop > 0].min())
+            rows, cols = np.nonzero((crop > 0) & (crop < 850))
+            if ready:
+                assert rows.size > 200 and rows.min() > CROP / 3 and rows.mean() < 2 * CROP / 3
+                assert not (crop[rows.min():rows.max() + 1, cols.min():cols.max() + 1] == 0).any()
             assert (HANDSHAKE in info["oracle"]["acceptable"]) == ready
             assert info["handshake_p"] == (cfg.hs_p_ready if ready else cfg.hs_p_other)
         # Torso front at about 1.3 - 0.11 - 0.13 (camera ahead of the body axis) = 1.06 m; the held-out

@@ -60,6 +60,18 @@ def test_table1_is_three_rows_times_three_seeds(tmp_path):
     assert spec.out == tmp_path.resolve() and spec.name == "table1"
 
 
+def test_table1_quick_is_the_three_rows_on_two_seeds_at_a_reduced_scale(tmp_path):
+    spec = load_spec("table1-quick", out=tmp_path)  # by name, as `mdarqn sweep run table1-quick`
+    assert [m.name for m in spec.members] == ["mdarqn-aug_s0", "mdarqn-aug_s1", "mdarqn_s0", "mdarqn_s1",
+                                              "mdqn_s0", "mdqn_s1"]
+    by = {m.name: m.config for m in spec.members}
+    assert by["mdarqn-aug_s1"].augment.enabled and not by["mdarqn_s0"].augment.enabled
+    assert by["mdqn_s1"].agent.model == "mdqn" and by["mdarqn_s1"].agent.model == "mdarqn"
+    for c in by.values():  # learncheck's agent (paper-sim), shortened: 3 days of 400 steps, 400 updates a day
+        assert c.days == 3 and c.steps_on(1) == 400 and c.reward.failure_penalty == 1.0
+        assert c.learn.passes * c.learn.mini_buffer // c.learn.minibatch == 400
+
+
 def test_penalty_grid_sweeps_the_failure_penalty_of_fig5(tmp_path):
     spec = load_spec(SWEEPS / "penalty.yaml", out=tmp_path)
     assert [m.name for m in spec.members] == ["p0", "p0.1", "p0.2", "p0.5", "p1"]

@@ -28,6 +28,7 @@ from mdarqn_cli.report.tables import (
     evaluation_table,
     learning_table,
     members_table,
+    ordering,
     penalty_groups,
     penalty_table,
     table1,
@@ -185,6 +186,9 @@ def report_sweep(path: str | Path, out: str | Path | None = None) -> Path:
     s1 = Section("Table I (paper VI)")
     if t1.rows:
         s1.blocks.append(t1)
+        order = ordering(members)
+        if order:
+            s1.blocks.append(f"Ordering. {order}")
         if figures.table1_figure(variants(members), out_dir / "table1.png"):
             s1.blocks.insert(0, Figure("table1.png", "Table I metrics per model: mean over seeds, error bars "
                                        "= sample std; black bars = the paper's values where carried."))

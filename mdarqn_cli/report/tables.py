@@ -292,6 +292,36 @@ def table1(members: list[RunData]) -> Table:
     return Table("Table I: our campaigns vs the paper", cols, rows, note)
 
 
+def ordering(members: list[RunData]) -> str | None:
+    """The order of the Table I rows that this sweep found, by accuracy and by the live handshake ratio (mean
+    over seeds of the last evaluated day), beside the paper's order of the same rows (issue 11: reported as
+    found, whatever it is). None with fewer than two rows."""
+    found: list[tuple[str, dict[str, float | None], dict[str, float | None]]] = []
+    for v in variants(members):
+        got = [m for m in (last_metrics(r) for r in v.members) if m is not None]
+        if got:
+            found.append((v.label, {k: mean_std([g[k] for g in got])[0] for k in TABLE1_METRICS}, paper_values(v)))
+    if len(found) < 2:
+        return None
+
+    def chain(pairs: list[tuple[str, float]], digits: int) -> str:
+        pairs = sorted(pairs, key=lambda p: -p[1])
+        out = f"{pairs[0][0]} {pairs[0][1]:.{digits}f}"
+        for (_, a), (name, b) in zip(pairs, pairs[1:], strict=False):
+            out += f" {'=' if round(a, digits) == round(b, digits) else '>'} {name} {b:.{digits}f}"
+        return out
+
+    parts = []
+    for k in ("accuracy", "handshake_ratio"):
+        ours = [(label, m[k]) for label, m, _ in found if m[k] is not None]
+        theirs = [(label, p[k]) for label, _, p in found if p.get(k) is not None]
+        if len(ours) < 2:
+            continue
+        paper = chain(theirs, 3) if len(theirs) >= 2 else "not comparable for these rows"
+        parts.append(f"{METRIC_NAMES[k]}: found {chain(ours, 3)}; the paper {paper}.")
+    return " ".join(parts) or None
+
+
 def members_table(members: list[RunData]) -> Table:
     """The sweep's members: what they vary, how far they are, and their last evaluated figures."""
     cols = ["Member", "Row", "Model", "Augment", "Attention", "Streams", "Failure penalty", "Seed",

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
-from mdarqn_cli.envs.sim.people import Crowd, Person, wrap
+from mdarqn_cli.envs.sim.people import HAND_OUT_SHOULDER, Crowd, Person, wrap
 
 #: Torso half-width (m) at the template height (scene.py: box half size 0.19).
 TORSO_HALF_WIDTH = 0.19
@@ -72,7 +72,8 @@ def arm_cues(p: Person) -> tuple[float, bool, bool]:
     """(hand_out, photo, waving) from the drawn joint angles (people.JOINTS order)."""
     j = p.joints
     photo = bool(j[0] > 0.8 and j[3] > 0.8 and j[2] > 1.0 and j[5] > 1.0)
-    hand_out = 0.0 if photo else float(np.clip((j[0] - 0.15) / 1.1, 0.0, 1.0))
+    base, span = HAND_OUT_SHOULDER
+    hand_out = 0.0 if photo else float(np.clip((j[0] - base) / span, 0.0, 1.0))
     waving = bool(j[4] > 1.5)
     return hand_out, photo, waving
 

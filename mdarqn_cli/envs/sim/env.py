@@ -69,7 +69,9 @@ class SocialInteractionEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self._pool = ScenePool(self.model)
         self._index = PeopleIndex(self.model)
-        self._torso = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_torso") for i in range(6)]
+        # The ceiling observer counts a person's torso and right arm: an offered hand hides part of the torso.
+        self._torso = [[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_{g}")
+                        for g in ("torso", "rua", "rfa", "rhand")] for i in range(6)]
         self.robot = Robot(self.config, self.model)
         self.crowd = Crowd(self.config)
         self._renderer: GreyDepthRenderer | None = None
@@ -141,8 +143,9 @@ class SocialInteractionEnv(gym.Env):
         self.robot.steer(yaw, pitch)
 
     def person_pixels(self) -> dict[int, tuple[int, int]]:
-        """Torso pixels of each person slot (inside the network's centre crop, in the whole frame) at the
-        last rendered frame, from a segmentation pass (calibration's ceiling observer; needs rendering)."""
+        """Torso and right-arm pixels of each person slot (inside the network's centre crop, in the whole
+        frame) at the last rendered frame, from a segmentation pass (calibration's ceiling observer; needs
+        rendering)."""
         from mdarqn_cli.constants import CROP
 
         if self._renderer is None:
@@ -150,7 +153,7 @@ class SocialInteractionEnv(gym.Env):
         seg = self._renderer.segment(self.data)
         top, left = (HEIGHT - CROP) // 2, (WIDTH - CROP) // 2
         crop = seg[top:top + CROP, left:left + CROP]
-        return {slot: (int((crop == g).sum()), int((seg == g).sum())) for slot, g in enumerate(self._torso)}
+        return {slot: (int(np.isin(crop, g).sum()), int(np.isin(seg, g).sum())) for slot, g in enumerate(self._torso)}
 
     def snapshot(self) -> dict:
         """The world's whole dynamic state (people, robot pose, random stream, pending decision): with

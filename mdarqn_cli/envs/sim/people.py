@@ -22,6 +22,9 @@ from mdarqn_cli.envs.sim.scene import HIDDEN_Z, PERSON_HEIGHT, Layout
 PASSING, APPROACHING, ENGAGED, LEAVING, PHOTO, GROUP = (
     "passing", "approaching", "engaged", "leaving", "photo", "group")
 WALKING = (PASSING, APPROACHING, LEAVING)
+#: Shoulder flexion (rad) of the right arm at readiness 0 and its increase up to readiness 1: the offered hand
+#: (`_pose`), read back by `cues.arm_cues`.
+HAND_OUT_SHOULDER = (0.1, 0.6)
 #: Arm joints per side in the order of the MJCF: shoulder flexion, shoulder abduction, elbow flexion.
 JOINTS = ("rsf", "rsa", "re", "lsf", "lsa", "le", "rhip", "lhip")
 
@@ -420,8 +423,11 @@ class Crowd:
             target[0], target[2] = 0.35, 0.8 + 0.4 * math.sin(2.5 * t + p.slot)
         if p.behaviour == ENGAGED:
             x = 1.0 if p.shaking else p.readiness()
-            # The right arm reaches forward toward the robot's right hand (adduction), as in a handshake.
-            target[0], target[1], target[2] = 0.1 + 1.25 * x, 0.08 - 0.35 * x, 0.25 + 0.15 * x
+            # The right hand is offered as in a handshake: the upper arm forward and in toward the robot's right
+            # hand (adduction), the elbow bent so that the forearm points at the robot at about the camera's
+            # height, in the middle of the network's crop and nearer than the torso in depth.
+            target[0] = HAND_OUT_SHOULDER[0] + HAND_OUT_SHOULDER[1] * x
+            target[1], target[2] = 0.08 - 0.35 * x, 0.25 + 0.9 * x
             if p.shaking:
                 target[2] += 0.15 * math.sin(12.0 * t)
         if p.wave_back > 0:
