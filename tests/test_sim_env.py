@@ -144,7 +144,7 @@ def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
     cfg = SimConfig(layouts=("corridor",), max_people=1, arrival_rate=0.0)
     e = SocialInteractionEnv(cfg)
     try:
-        nearest = {}
+        nearest, pixels = {}, {}
         for ready in (True, False):
             e.reset(seed=2)
             p = e.crowd.people[0]
@@ -165,10 +165,17 @@ def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
                 assert not (crop[rows.min():rows.max() + 1, cols.min():cols.max() + 1] == 0).any()
             assert (HANDSHAKE in info["oracle"]["acceptable"]) == ready
             assert info["handshake_p"] == (cfg.hs_p_ready if ready else cfg.hs_p_other)
+            # The ceiling observer's segmentation leaves arms out: the offered hand, which covers part of the
+            # torso in the picture, does not hide it from that observer.
+            torso = e._torso[0]
+            drawn = int((e._renderer.segment(e.data) == torso).sum())
+            pixels[ready] = (e.person_pixels()[0], drawn)
         # Torso front at about 1.3 - 0.11 - 0.13 (camera ahead of the body axis) = 1.06 m; the held-out
         # hand reaches about half a metre closer.
         assert nearest[False] > 1000
         assert nearest[True] < 850
+        assert pixels[True][0] == pixels[False][0]  # same torso, same place: the same count without arms
+        assert pixels[True][1] < pixels[False][1] - 500  # drawn with arms, the offered hand covers the torso
     finally:
         e.close()
 

@@ -44,7 +44,7 @@ from mdarqn_cli.envs.sim.cues import Cue, observe  # noqa: E402
 from mdarqn_cli.envs.sim.people import Crowd, PeopleIndex, wrap, write_people  # noqa: E402
 from mdarqn_cli.envs.sim.renderer import GreyDepthRenderer  # noqa: E402
 from mdarqn_cli.envs.sim.robot import Robot  # noqa: E402
-from mdarqn_cli.envs.sim.scene import ScenePool, build_xml, draw_layout  # noqa: E402
+from mdarqn_cli.envs.sim.scene import ARM_GROUP, ScenePool, build_xml, draw_layout  # noqa: E402
 
 
 class SocialInteractionEnv(gym.Env):
@@ -69,9 +69,7 @@ class SocialInteractionEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self._pool = ScenePool(self.model)
         self._index = PeopleIndex(self.model)
-        # The ceiling observer counts a person's torso and right arm: an offered hand hides part of the torso.
-        self._torso = [[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_{g}")
-                        for g in ("torso", "rua", "rfa", "rhand")] for i in range(6)]
+        self._torso = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_torso") for i in range(6)]
         self.robot = Robot(self.config, self.model)
         self.crowd = Crowd(self.config)
         self._renderer: GreyDepthRenderer | None = None
@@ -143,17 +141,17 @@ class SocialInteractionEnv(gym.Env):
         self.robot.steer(yaw, pitch)
 
     def person_pixels(self) -> dict[int, tuple[int, int]]:
-        """Torso and right-arm pixels of each person slot (inside the network's centre crop, in the whole
-        frame) at the last rendered frame, from a segmentation pass (calibration's ceiling observer; needs
-        rendering)."""
+        """Torso pixels of each person slot (inside the network's centre crop, in the whole frame) at the
+        last rendered frame, from a segmentation pass without people's arms, so that an offered hand does not
+        hide its own torso (calibration's ceiling observer; needs rendering)."""
         from mdarqn_cli.constants import CROP
 
         if self._renderer is None:
             raise RuntimeError("person_pixels() needs a rendering environment after reset()")
-        seg = self._renderer.segment(self.data)
+        seg = self._renderer.segment(self.data, hide_groups=(ARM_GROUP,))
         top, left = (HEIGHT - CROP) // 2, (WIDTH - CROP) // 2
         crop = seg[top:top + CROP, left:left + CROP]
-        return {slot: (int(np.isin(crop, g).sum()), int(np.isin(seg, g).sum())) for slot, g in enumerate(self._torso)}
+        return {slot: (int((crop == g).sum()), int((seg == g).sum())) for slot, g in enumerate(self._torso)}
 
     def snapshot(self) -> dict:
         """The world's whole dynamic state (people, robot pose, random stream, pending decision): with

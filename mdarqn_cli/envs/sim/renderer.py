@@ -63,12 +63,18 @@ class GreyDepthRenderer:
         gray_out[...] = luma
         depth_out[...] = self.depth_mm(self._zbuf[::-1])
 
-    def segment(self, data: mujoco.MjData) -> np.ndarray:
+    def segment(self, data: mujoco.MjData, hide_groups: tuple[int, ...] = ()) -> np.ndarray:
         """Geom id per pixel (int32[240,320], -1 = nothing) of the current `data`: a segmentation pass
-        (each geom drawn in a colour that encodes its index in the scene), for calibration only."""
+        (each geom drawn in a colour that encodes its index in the scene), for calibration only. Geoms of
+        `hide_groups` are left out of this pass (what they covered shows)."""
         self._gl.make_current()
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
-        mujoco.mjv_updateScene(self.model, data, self._opt, self._pert, self._cam,
+        opt = self._opt
+        if hide_groups:
+            opt = mujoco.MjvOption()
+            for g in hide_groups:
+                opt.geomgroup[g] = 0
+        mujoco.mjv_updateScene(self.model, data, opt, self._pert, self._cam,
                                mujoco.mjtCatBit.mjCAT_ALL, self._scn)
         flags = (mujoco.mjtRndFlag.mjRND_SEGMENT, mujoco.mjtRndFlag.mjRND_IDCOLOR)
         for f in flags:

@@ -20,6 +20,9 @@ N_WALLS = 4
 N_FURNITURE = 16
 #: Nominal person height (top of the head) at scale 1; a person of height h is the template scaled by h/1.72.
 PERSON_HEIGHT = 1.72
+#: MuJoCo geom group of people's arms: drawn like the rest (groups 0-2 are visible by default), and left out
+#: of the ceiling observer's segmentation pass so that an arm neither hides its own torso nor counts as one.
+ARM_GROUP = 1
 #: Where unused geoms and absent people wait: below the floor and beyond the far clipping plane.
 HIDDEN_Z = -200.0
 
@@ -33,11 +36,14 @@ def _person_xml(i: int) -> str:
         arms.append(f"""
       <body name="{p}_{side}ua" pos="0 {y} 1.44">
         <joint name="{p}_{side}sf" axis="0 -1 0"/><joint name="{p}_{side}sa" axis="{abd}"/>
-        <geom name="{p}_{side}ua" type="capsule" fromto="0 0 0 0 0 -0.29" size="0.045" material="{p}_shirt"/>
+        <geom name="{p}_{side}ua" type="capsule" fromto="0 0 0 0 0 -0.29" size="0.045" material="{p}_shirt"
+              group="{ARM_GROUP}"/>
         <body name="{p}_{side}fa" pos="0 0 -0.29">
           <joint name="{p}_{side}e" axis="0 -1 0"/>
-          <geom name="{p}_{side}fa" type="capsule" fromto="0 0 0 0 0 -0.25" size="0.04" material="{p}_skin"/>
-          <geom name="{p}_{side}hand" type="sphere" pos="0 0 -0.28" size="0.05" material="{p}_skin"/>
+          <geom name="{p}_{side}fa" type="capsule" fromto="0 0 0 0 0 -0.25" size="0.04" material="{p}_skin"
+                group="{ARM_GROUP}"/>
+          <geom name="{p}_{side}hand" type="sphere" pos="0 0 -0.28" size="0.05" material="{p}_skin"
+                group="{ARM_GROUP}"/>
         </body>
       </body>""")
     legs = []
