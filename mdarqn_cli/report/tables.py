@@ -319,7 +319,9 @@ def ordering(members: list[RunData]) -> str | None:
             continue
         paper = chain(theirs, 3) if len(theirs) >= 2 else "not comparable for these rows"
         parts.append(f"{METRIC_NAMES[k]}: found {chain(ours, 3)}; the paper {paper}.")
-    return " ".join(parts) or None
+    if not parts:
+        return None
+    return " ".join(parts) + " Means over seeds: a gap smaller than the table's ± is not an ordering."
 
 
 def members_table(members: list[RunData]) -> Table:
