@@ -72,6 +72,20 @@ def test_table1_quick_is_the_three_rows_on_two_seeds_at_a_reduced_scale(tmp_path
         assert c.learn.passes * c.learn.mini_buffer // c.learn.minibatch == 400
 
 
+def test_a_member_frozen_from_precision_auto_still_matches_its_spec(tmp_path):
+    """`campaign new` freezes `precision: auto` as bf16 or fp32; rerunning the sweep must resume that member,
+    not refuse it as a changed spec (found running table1-quick, whose base says auto). Other differences,
+    an explicit precision among them, are still refused."""
+    from mdarqn_cli.sweep.member import spec_difference
+
+    spec = load_spec("table1-quick", out=tmp_path).member("mdarqn-aug_s0").config.to_dict()
+    assert spec["precision"] == "auto"
+    for resolved in ("bf16", "fp32"):
+        assert spec_difference({**spec, "precision": resolved}, spec) == []
+    assert spec_difference({**spec, "precision": "bf16"}, {**spec, "precision": "fp32"}) != []
+    assert "seed: 1 -> 0" in "; ".join(spec_difference({**spec, "precision": "bf16", "seed": 1}, spec))
+
+
 def test_penalty_grid_sweeps_the_failure_penalty_of_fig5(tmp_path):
     spec = load_spec(SWEEPS / "penalty.yaml", out=tmp_path)
     assert [m.name for m in spec.members] == ["p0", "p0.1", "p0.2", "p0.5", "p1"]

@@ -64,6 +64,19 @@ class _KillOnce:
             os.kill(os.getpid(), signal.SIGKILL)
 
 
+def spec_difference(frozen: dict[str, Any], spec: dict[str, Any]) -> list[str]:
+    """How a member's frozen config differs from what the spec asks now (empty: the same campaign).
+
+    `precision: auto` in the spec matches whatever `campaign new` froze it as (bf16 or fp32 on the machine
+    that created the member): otherwise no sweep with `auto` could be resumed.
+    """
+    from mdarqn_cli.protocol.fingerprint import describe_difference
+
+    if spec.get("precision") == "auto":
+        spec = {**spec, "precision": frozen.get("precision")}
+    return describe_difference(frozen, spec) if frozen != spec else []
+
+
 def run_member(job: dict[str, Any]) -> dict[str, Any]:
     """Create or resume one member's campaign to its last day.
 
@@ -76,7 +89,6 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
     from mdarqn_cli.config import from_dict
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.protocol.campaign import Campaign
-    from mdarqn_cli.protocol.fingerprint import describe_difference
     from mdarqn_cli.protocol.rundir import RunDir
 
     name, run = job["name"], Path(job["run"])
@@ -92,8 +104,8 @@ def run_member(job: dict[str, Any]) -> dict[str, Any]:
         cfg = from_dict(job["config"])
         if RunDir(run).exists():
             c = Campaign.open(run)
-            if c.cfg.to_dict() != cfg.to_dict():
-                diff = describe_difference(c.cfg.to_dict(), cfg.to_dict())
+            diff = spec_difference(c.cfg.to_dict(), cfg.to_dict())
+            if diff:
                 raise UserError(f"member {name}: {run} was frozen with another config ({'; '.join(diff[:3])}); "
                                 f"the spec changed: give the member another name or another --out")
         else:
