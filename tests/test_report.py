@@ -356,6 +356,35 @@ def test_the_sweep_report_states_the_ordering_found_beside_the_papers(tmp_path):
     assert ordering(members[:1]) is None  # one row: nothing to order
 
 
+def write_testset(run: Path, acceptable: list[list[int]], ceiling: float) -> None:
+    """A real test-set log (MCAP) whose oracle labels are `acceptable`, and its DONE.json with the ceiling."""
+    from mdarqn_cli.data.logs import InteractionLogWriter
+
+    (run / "testset").mkdir(parents=True, exist_ok=True)
+    with InteractionLogWriter(run / "testset" / "testset.mcap", {"campaign": "t"}) as w:
+        for i, acc in enumerate(acceptable):
+            rec = {"day": 0, "step": i, "episode": 0, "action": 0, "greedy": False, "reward": 0.0, "epsilon": 1.0,
+                   "oracle": {"acceptable": acc, "best": acc[0]}, "rewards": [0.0] * 4, "handshake": None,
+                   "logged_only": False}
+            w.write_step(rec, np.zeros((8, 240, 320), np.uint8), np.zeros((8, 240, 320), np.uint16))
+    (run / "testset" / "DONE.json").write_text(json.dumps({"metrics": {"ceiling": {"accuracy": ceiling}}}))
+
+
+def test_the_sweep_report_puts_the_baselines_beside_table1(tmp_path):
+    """A result counts only beside its baselines: the best constant action, always-wait and the ceiling on the
+    members' test set. Labels W, W/L, L/H, L: always-wait 2/4, always-look 3/4 (hand-counted)."""
+    sweep = make_sweep(tmp_path)
+    for name in ("aug_s0", "mdqn_s0"):
+        write_testset(sweep / name, [[0], [0, 1], [1, 2], [1]], 0.97)
+    md = report_sweep(sweep).with_suffix(".md").read_text()
+    assert ("Baselines. Accuracy on the members' test set: best constant (L look) 0.750, always-wait 0.500, "
+            "ceiling 0.970.") in md
+    write_testset(sweep / "mdqn_s0", [[0], [0], [0], [1]], 0.9)  # another test set: named apart
+    md = report_sweep(sweep).with_suffix(".md").read_text()
+    assert "best constant (W wait) 0.750, always-wait 0.750, ceiling 0.900 (mdqn_s0)" in md
+    assert "best constant (L look) 0.750, always-wait 0.500, ceiling 0.970 (aug_s0)" in md
+
+
 def test_sweep_report_has_table1_and_no_fig5_without_penalties(tmp_path):
     sweep = make_sweep(tmp_path)
     page = report(sweep)

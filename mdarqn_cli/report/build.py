@@ -20,7 +20,7 @@ from mdarqn_cli.protocol.rundir import STAGES, RunDir
 from mdarqn_cli.report import figures, learning
 from mdarqn_cli.report.page import Figure, Section, write_page
 from mdarqn_cli.report.rundata import RunData, read_run, sweep_member_dirs
-from mdarqn_cli.report.summary import campaign_summary, reference_accuracies, summary_table
+from mdarqn_cli.report.summary import campaign_summary, reference_accuracies, summary_table, sweep_baselines
 from mdarqn_cli.report.tables import (
     Table,
     collection_table,
@@ -189,6 +189,9 @@ def report_sweep(path: str | Path, out: str | Path | None = None) -> Path:
         order = ordering(members)
         if order:
             s1.blocks.append(f"Ordering. {order}")
+        refs = sweep_baselines(members)
+        if refs:
+            s1.blocks.append(f"Baselines. {refs}")
         if figures.table1_figure(variants(members), out_dir / "table1.png"):
             s1.blocks.insert(0, Figure("table1.png", "Table I metrics per model: mean over seeds, error bars "
                                        "= sample std; black bars = the paper's values where carried."))

@@ -90,6 +90,27 @@ def summary_line(s: dict[str, Any]) -> str:
     return " | ".join(parts)
 
 
+def sweep_baselines(runs: list[RunData]) -> str | None:
+    """One sentence of the reference points beside a sweep's Table I: the best constant action, always-wait and
+    the ceiling on the members' test sets (members sharing figures are named together; None without test sets)."""
+    seen: dict[str, list[str]] = {}
+    for run in runs:
+        s = campaign_summary(run)
+        b, c = s["baselines"], s["ceiling"]
+        if b is None:
+            continue
+        best = b["best_constant"]
+        ceiling = fmt(c.get("accuracy")) if c else NOT_MEASURED
+        text = (f"best constant ({_letter(best['action'])}) {fmt(best['accuracy'])}, always-wait "
+                f"{fmt(b['always_wait']['accuracy'])}, ceiling {ceiling}")
+        seen.setdefault(text, []).append(run.name)
+    if not seen:
+        return None
+    if len(seen) == 1:
+        return f"Accuracy on the members' test set: {next(iter(seen))}."
+    return "Accuracy on the members' test sets: " + "; ".join(f"{t} ({', '.join(n)})" for t, n in seen.items()) + "."
+
+
 def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
     """Accuracy lines for the evaluation figure: the baselines, the ceiling and the paper, where known."""
     out: dict[str, float] = {}
