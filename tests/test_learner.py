@@ -386,3 +386,32 @@ def test_learning_signs_by_hand():
     r = update_ratios({"trunk.0.weight": torch.tensor([3.0, 4.0]), "trunk.0.bias": torch.tensor([0.0])},
                       {"trunk.0.weight": torch.tensor([3.0, 4.5]), "trunk.0.bias": torch.tensor([0.0])})
     assert r == {"trunk.0": pytest.approx(0.5 / 5.0)}
+
+
+def test_gate_saturation_and_feature_scale_by_hand():
+    """Issue 11's saturation sign on a real MDARQN stream with weights set by hand.
+
+    Trunk weights 0 and last bias 0.5: every a_l = relu(0.5) = 0.5, so z_t = sum beta_l a_l = 0.5 whatever
+    beta (feature_scale 0.5). LSTM weights 0: the pre-activations are the biases, here 10 on the first half
+    of the 4H gates and 1 on the rest, so half of them lie beyond +-4 at every step (saturation 0.5)."""
+    from mdarqn_cli.agent.learner import learning_signs
+    from mdarqn_cli.agent.networks import HIDDEN, MDARQNStream
+
+    net = MDARQNStream()
+    with torch.no_grad():
+        for layer in net.trunk:
+            if isinstance(layer, torch.nn.Conv2d):
+                layer.weight.zero_()
+                layer.bias.zero_()
+        net.trunk[-2].bias.fill_(0.5)
+        net.lstm.gates.weight.zero_()
+        net.lstm.gates.bias[: 2 * HIDDEN] = 10.0
+        net.lstm.gates.bias[2 * HIDDEN:] = 1.0
+        out = net(torch.rand(3, 8, 198, 198))
+    assert float(out.feature_scale) == pytest.approx(0.5)
+    assert float(out.gate_saturation) == pytest.approx(0.5)
+    s = learning_signs(out.q[:, -1], out.attention, out.gate_saturation, out.feature_scale)
+    assert s["lstm_saturation"] == pytest.approx(0.5) and s["feature_scale"] == pytest.approx(0.5)
+    with torch.no_grad():
+        net.lstm.gates.bias.fill_(-3.9)  # inside +-4: nothing saturated
+        assert float(net(torch.rand(2, 8, 198, 198)).gate_saturation) == 0.0

@@ -464,3 +464,30 @@ def test_the_summary_names_every_deviation_of_paper_sim():
     assert paper_setting_differences(run("paper")) == []
     assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam"]
     assert paper_setting_differences(run("paper", "agent.loss_steps=last")) == ["loss on step 8 only"]
+
+
+def test_signs_table_marks_a_blind_day_and_a_saturated_lstm():
+    """Issue 11: a stalled learner must be obvious in the report. Day medians of the logged signs, by hand:
+    day 1 varies across states (0.05 against 0.1 across actions) with 10 % of its gates saturated; day 2 is
+    blind (0.001 < 0.1 x 0.4) with 60 % saturated (> 30 %) and waves at every test step."""
+    from types import SimpleNamespace
+
+    from mdarqn_cli.report.learning import signs_table
+
+    def curve(state, action, saturation):
+        # three updates whose medians are the middle values
+        return [{"update": i, "depth": {"q_state_spread": state * k, "q_action_spread": action,
+                                         "attention_entropy": 3.0, "lstm_saturation": saturation * k,
+                                         "feature_scale": 2.0 * k, "update_ratio": {"trunk.0": 1e-3}}}
+                for i, k in enumerate((0.5, 1.0, 3.0), start=1)]
+
+    days = [SimpleNamespace(day=1, learn_curve=curve(0.05, 0.1, 0.1), evaluate=None),
+            SimpleNamespace(day=2, learn_curve=curve(0.001, 0.4, 0.6),
+                            evaluate={"test": {"fused": {"actions": [0, 0, 300, 0]}}})]
+    table = signs_table(SimpleNamespace(days=days, streams=["depth"]))
+    col = {name: i for i, name in enumerate(table.columns)}
+    one, two = table.rows
+    assert one[col["LSTM gates saturated"]] == "10 %" and one[col["|z|"]] == "2.000"
+    assert one[col["Sign"]] == "states differ"
+    assert two[col["LSTM gates saturated"]] == "60 %"
+    assert two[col["Sign"]] == "blind (constant Q); LSTM saturated; one action (H)"

@@ -104,7 +104,8 @@ class DQNAdam(TwoBufferOptimizer):
         p.addcdiv_(g, denom, value=-group["lr"] / (1 - b1 ** t))
 
 
-def learning_signs(q: torch.Tensor, attention: torch.Tensor | None) -> dict[str, float]:
+def learning_signs(q: torch.Tensor, attention: torch.Tensor | None, gate_saturation: torch.Tensor | None = None,
+                   feature_scale: torch.Tensor | None = None) -> dict[str, float]:
     """Is the network looking at its input yet? (issue 11) For step-8 Q [B, 4] of a minibatch:
 
     - q_state_spread: the standard deviation of Q across the batch's states, averaged over actions;
@@ -113,12 +114,21 @@ def learning_signs(q: torch.Tensor, attention: torch.Tensor | None) -> dict[str,
     An input-blind network has state spread ~ 0 while its action spread comes from the head's biases.
     attention_entropy: the mean entropy of beta (nats) over states and time steps, against ln 49 = 3.89
     for uniform attention (None without attention).
+
+    lstm_saturation (MDARQN): the share of the LSTM's gate pre-activations beyond +-4 (`networks.SATURATED`),
+    and feature_scale: the mean |z_t| fed to it. Trunk features that grow (from about 0.01 at initialisation
+    to 1-15 over a few days under Adam, measured on campaigns) drive the gates into saturation, and then
+    h_t, and Q, no longer depend on the frames: a state spread that shrinks while saturation rises.
     """
     out = {"q_state_spread": float(q.std(dim=0, unbiased=False).mean()) if q.shape[0] > 1 else 0.0,
            "q_action_spread": float(q.std(dim=1, unbiased=False).mean())}
     if attention is not None:
         beta = attention.float().flatten(2).clamp_min(1e-12)
         out["attention_entropy"] = float(-(beta * beta.log()).sum(-1).mean())
+    if gate_saturation is not None:
+        out["lstm_saturation"] = float(gate_saturation)
+    if feature_scale is not None:
+        out["feature_scale"] = float(feature_scale)
     return out
 
 
@@ -231,7 +241,7 @@ class StreamLearner:
                 "mean_abs_td": float(delta.abs().mean()),
                 "clipped_fraction": float((delta.abs() > 1).float().mean()),
                 "mean_max_q": float(q[:, -1].max(dim=-1).values.mean()),
-                **learning_signs(q[:, -1], out.attention),
+                **learning_signs(q[:, -1], out.attention, out.gate_saturation, out.feature_scale),
             }
             before = {name: p.detach().clone() for name, p in self.online.named_parameters()}
         self.optimizer.zero_grad(set_to_none=True)

@@ -21,6 +21,9 @@ from mdarqn_cli.constants import CROP, FRAMES, GRID, N_ACTIONS
 #: D: the size of each of the L = 49 trunk feature vectors a_l, and the attention and LSTM hidden sizes.
 FEATURES = 256
 HIDDEN = 256
+#: A gate pre-activation beyond +-4 is saturated: sigmoid's slope there is below 0.018 (0.25 at 0), tanh's
+#: below 0.0014 (1 at 0), so almost no gradient passes and h_t hardly depends on z_t.
+SATURATED = 4.0
 
 
 @dataclass
@@ -33,6 +36,11 @@ class StreamOutput:
 
     q: torch.Tensor
     attention: torch.Tensor | None
+    #: MDARQN only (None for MDQN), detached 0-dim tensors for the learning signs (issue 11): the share of the
+    #: LSTM's gate pre-activations with |x| > `SATURATED` over the batch and the 8 steps, and the mean |z_t|
+    #: of the attention's glimpse that feeds the LSTM.
+    gate_saturation: torch.Tensor | None = None
+    feature_scale: torch.Tensor | None = None
 
 
 def conv_trunk() -> nn.Sequential:
@@ -83,10 +91,17 @@ class LSTM(nn.Module):
         self.gates = nn.Linear(FEATURES + HIDDEN, 4 * HIDDEN)
 
     def forward(self, z: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        i, f, o, g = self.gates(torch.cat([z, h.to(z.dtype)], dim=-1)).chunk(4, dim=-1)
+        h, c, _ = self.step(z, h, c)
+        return h, c
+
+    def step(self, z: torch.Tensor, h: torch.Tensor,
+             c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`forward`, also returning the gate pre-activations W [z_t; h_{t-1}] + b [B, 4H]."""
+        pre = self.gates(torch.cat([z, h.to(z.dtype)], dim=-1))
+        i, f, o, g = pre.chunk(4, dim=-1)
         c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
         h = torch.sigmoid(o) * torch.tanh(c)
-        return h, c
+        return h, c, pre
 
 
 class MDARQNStream(nn.Module):
@@ -123,6 +138,8 @@ class MDARQNStream(nn.Module):
         h = a.new_zeros(b, HIDDEN, dtype=torch.float32)
         c = a.new_zeros(b, HIDDEN, dtype=torch.float32)
         qs, betas = [], []
+        saturated = x.new_zeros((), dtype=torch.float32)
+        z_abs = x.new_zeros((), dtype=torch.float32)
         # unbind, not a[:, step]: the backward of 8 selects fills and adds 8 full-size zero gradients of
         # a and of wa (about a fifth of a bf16 update); unbind's backward stacks the 8 slices once.
         a_t = a.unbind(1)
@@ -133,12 +150,15 @@ class MDARQNStream(nn.Module):
             else:
                 z = a_t[step].mean(dim=1)
                 beta = torch.full((b, GRID * GRID), 1.0 / (GRID * GRID), dtype=torch.float32, device=x.device)
-            h, c = self.lstm(z, h, c)
+            h, c, pre = self.lstm.step(z, h, c)
+            with torch.no_grad():
+                saturated += (pre.detach().abs() > SATURATED).float().mean()
+                z_abs += z.detach().abs().float().mean()
             qs.append(self.q_head(torch.relu(h) if self.q_head_relu else h))
             betas.append(beta)
         q = torch.stack(qs, dim=1).float()
         attention = torch.stack(betas, dim=1).reshape(b, t, GRID, GRID)
-        return StreamOutput(q=q, attention=attention)
+        return StreamOutput(q=q, attention=attention, gate_saturation=saturated / t, feature_scale=z_abs / t)
 
 
 class MDQNStream(nn.Module):

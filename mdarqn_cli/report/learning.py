@@ -11,6 +11,10 @@ evaluated day's greedy actions on the test set:
   learned where to look.
 - per-layer update/weight ratios ||dw|| / ||w|| (median over the day's updates): around 1e-3 a layer learns,
   at 1e-7 it is frozen.
+- MDARQN: the share of the LSTM's gate pre-activations beyond +-4 (saturated) and the mean |z_t| fed to it.
+  Grown trunk features drive the gates into saturation, and then h_t, and so Q, stop depending on the frames
+  (README "Does the agent learn?": on 26 stream-days of four campaigns, every test-set Q spread across states
+  above 0.06 came from a stream-day with at most 27 % of its gates saturated).
 - the share of each greedy action on the test set: one action everywhere is a constant policy.
 """
 
@@ -22,9 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from mdarqn_cli.report.tables import Table, fmt
+from mdarqn_cli.report.tables import NA, Table, fmt
 
 UNIFORM_ENTROPY = math.log(49)
+#: A day whose median gate saturation exceeds this share is marked "LSTM saturated".
+SATURATED_SHARE = 0.3
 LETTERS = ("W", "L", "H", "S")
 
 
@@ -38,8 +44,15 @@ def day_signs(curve: list[dict[str, Any]], stream: str) -> dict[str, Any] | None
     for layer in rows[0].get("update_ratio", {}):
         ratios[layer] = float(np.median([r["update_ratio"][layer] for r in rows if layer in r.get("update_ratio", {})]))
     state, action = med("q_state_spread"), med("q_action_spread")
+    saturation = med("lstm_saturation")
     return {"q_state_spread": state, "q_action_spread": action, "attention_entropy": med("attention_entropy"),
-            "update_ratio": ratios, "blind": bool(state is not None and action and state < 0.1 * action)}
+            "lstm_saturation": saturation, "feature_scale": med("feature_scale"), "update_ratio": ratios,
+            "blind": bool(state is not None and action and state < 0.1 * action),
+            "saturated": bool(saturation is not None and saturation > SATURATED_SHARE)}
+
+
+def _percent(share: float | None) -> str:
+    return NA if share is None else f"{100 * share:.0f} %"
 
 
 def greedy_share(evaluate: dict[str, Any] | None) -> list[float] | None:
@@ -52,8 +65,8 @@ def greedy_share(evaluate: dict[str, Any] | None) -> list[float] | None:
 
 def signs_table(run) -> Table:  # noqa: ANN001 (report.rundata.RunData)
     """Per day and stream: the learning signs of the module docstring."""
-    cols = ["Day", "Stream", "Q spread: states", "actions", "Attn entropy", "Median layer dw/w", "Frozen layers",
-            "Test actions W/L/H/S", "Sign"]
+    cols = ["Day", "Stream", "Q spread: states", "actions", "Attn entropy", "LSTM gates saturated", "|z|",
+            "Median layer dw/w", "Frozen layers", "Test actions W/L/H/S", "Sign"]
     rows = []
     for rec in run.days:
         share = greedy_share(rec.evaluate)
@@ -65,21 +78,27 @@ def signs_table(run) -> Table:  # noqa: ANN001 (report.rundata.RunData)
             ratios = s["update_ratio"]
             frozen = [k for k, v in ratios.items() if v < 1e-6]
             verdict = "blind (constant Q)" if s["blind"] else "states differ"
+            if s["saturated"]:
+                verdict += "; LSTM saturated"
             if share and max(share) > 0.95:
                 verdict += f"; one action ({LETTERS[int(np.argmax(share))]})"
             median_ratio = float(np.median(list(ratios.values()))) if ratios else None
             rows.append([str(rec.day), m, fmt(s["q_state_spread"], 5), fmt(s["q_action_spread"], 5),
-                         fmt(s["attention_entropy"], 3), fmt(median_ratio, 8), ", ".join(frozen) or "none",
+                         fmt(s["attention_entropy"], 3), _percent(s["lstm_saturation"]), fmt(s["feature_scale"], 3),
+                         fmt(median_ratio, 8), ", ".join(frozen) or "none",
                          share_text, verdict])
     note = ("Q spread: standard deviation of step-8 Q across the minibatch's states (averaged over actions) and "
             "across the 4 actions (averaged over states), day medians. Attention entropy in nats: uniform is "
-            f"ln 49 = {UNIFORM_ENTROPY:.2f}. dw/w: ||update|| / ||weights|| per layer; frozen: below 1e-6. Test "
+            f"ln 49 = {UNIFORM_ENTROPY:.2f}. LSTM gates saturated: share of gate pre-activations beyond +-4 "
+            f"(marked above {100 * SATURATED_SHARE:.0f} %); |z|: mean size of the glimpse fed to the LSTM. "
+            "dw/w: ||update|| / ||weights|| per layer; frozen: below 1e-6. Test "
             "actions: shares of W wait, L look, H wave, S handshake among the greedy fused actions on the test set.")
     return Table("Signs of learning", cols, rows, note)
 
 
 def signs_figure(run, path: Path) -> Path | None:  # noqa: ANN001
-    """Three panels per day: state/action Q spread ratio, attention entropy against uniform, layer dw/w."""
+    """Four panels per day: state/action Q spread ratio, attention entropy against uniform, LSTM gate
+    saturation, layer dw/w."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -88,7 +107,7 @@ def signs_figure(run, path: Path) -> Path | None:  # noqa: ANN001
     per = {m: [(rec.day, day_signs(rec.learn_curve or [], m)) for rec in run.days] for m in run.streams}
     if not any(s for v in per.values() for _, s in v):
         return None
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
     for m, days in per.items():
         pts = [(d, s) for d, s in days if s]
         x = [d for d, _ in pts]
@@ -96,17 +115,23 @@ def signs_figure(run, path: Path) -> Path | None:  # noqa: ANN001
                      label=m)
         if any(s["attention_entropy"] is not None for _, s in pts):
             axes[1].plot(x, [s["attention_entropy"] for _, s in pts], "o-", label=m)
+        if any(s["lstm_saturation"] is not None for _, s in pts):
+            axes[2].plot(x, [s["lstm_saturation"] if s["lstm_saturation"] is not None else float("nan")
+                             for _, s in pts], "o-", label=m)
         layers = sorted({k for _, s in pts for k in s["update_ratio"]})
         for layer in layers:
-            axes[2].plot(x, [s["update_ratio"].get(layer, float("nan")) for _, s in pts], ".-",
+            axes[3].plot(x, [s["update_ratio"].get(layer, float("nan")) for _, s in pts], ".-",
                          label=f"{m} {layer}", linewidth=0.8)
     axes[0].axhline(0.1, color="grey", linestyle=":", label="blind below 0.1")
     axes[0].set_title("Q spread across states / across actions")
     axes[0].set_yscale("log")
     axes[1].axhline(UNIFORM_ENTROPY, color="grey", linestyle=":", label="uniform (ln 49)")
     axes[1].set_title("Attention entropy (nats)")
-    axes[2].set_yscale("log")
-    axes[2].set_title("Update / weight ratio per layer")
+    axes[2].axhline(SATURATED_SHARE, color="grey", linestyle=":", label="marked above")
+    axes[2].set_ylim(0, 1)
+    axes[2].set_title("LSTM gates saturated (share)")
+    axes[3].set_yscale("log")
+    axes[3].set_title("Update / weight ratio per layer")
     for ax in axes:
         ax.set_xlabel("day")
         ax.legend(fontsize=6)

@@ -35,7 +35,8 @@ METRICS = "metrics.jsonl"
 #: turns it off, e.g. to compare speeds).
 PREFETCH = os.environ.get("MDARQN_LEARN_PREFETCH", "1") != "0"
 #: Per-update figures of each stream written to metrics.jsonl.
-LOGGED = ("td_loss", "mean_max_q", "q_state_spread", "q_action_spread", "attention_entropy", "update_ratio")
+LOGGED = ("td_loss", "mean_max_q", "q_state_spread", "q_action_spread", "attention_entropy", "lstm_saturation",
+          "feature_scale", "update_ratio")
 
 
 def memory_days(cfg: CampaignConfig, day: int) -> list[int]:
