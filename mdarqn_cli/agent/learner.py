@@ -117,8 +117,8 @@ def learning_signs(q: torch.Tensor, attention: torch.Tensor | None, gate_saturat
 
     lstm_saturation (MDARQN): the share of the LSTM's gate pre-activations beyond +-4 (`networks.SATURATED`),
     and feature_scale: the mean |z_t| fed to it. Trunk features that grow (from about 0.01 at initialisation
-    to 1-15 over a few days under Adam, measured on campaigns) drive the gates into saturation, and then
-    h_t, and Q, no longer depend on the frames: a state spread that shrinks while saturation rises.
+    to 1-15 over a few days under Adam, measured on campaigns) drive the gates into saturation, where h_t,
+    and Q, can stop depending on the frames: read it beside the state spread.
     """
     out = {"q_state_spread": float(q.std(dim=0, unbiased=False).mean()) if q.shape[0] > 1 else 0.0,
            "q_action_spread": float(q.std(dim=1, unbiased=False).mean())}
