@@ -137,7 +137,8 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
         if learning.signs_figure(run, out / "learning_signs.png"):
             learn.blocks.append(Figure("learning_signs.png", "Signs of learning per day: Q spread across states "
                                        "over the spread across actions (a blind network is below 0.1), attention "
-                                       "entropy against uniform, and each layer's update/weight ratio."))
+                                       "entropy against uniform, the share of the LSTM's gates saturated, and "
+                                       "each layer's update/weight ratio."))
     secs.append(learn)
     ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run)])
     if figures.evaluation_figure(run, out / "evaluation.png", reference_accuracies(summary)):
