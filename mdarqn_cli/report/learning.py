@@ -13,8 +13,8 @@ evaluated day's greedy actions on the test set:
   at 1e-7 it is frozen.
 - MDARQN: the share of the LSTM's gate pre-activations beyond +-4 (saturated) and the mean |z_t| fed to it.
   Grown trunk features drive the gates into saturation, where h_t can stop depending on the frames. It is a
-  sign to read beside the Q spread, not a verdict on its own (README "Does the agent learn?": on 26
-  stream-days of four campaigns every test-set Q spread across states above 0.06 came from a stream-day with
+  sign to read beside the Q spread, not a verdict on its own (README "Does the agent learn?": on 38
+  stream-days of six campaigns every test-set Q spread across states above 0.06 came from a stream-day with
   at most 27 % of its gates saturated, while a network trained supervised on the oracle's labels tells states
   apart at 60 %).
 - the share of each greedy action on the test set: one action everywhere is a constant policy.
