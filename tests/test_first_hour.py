@@ -84,6 +84,17 @@ def test_demo_runs_from_any_folder_under_dot_runs(demo):
     assert cells[1:4] == [fmt(ceiling[k]) for k in ("accuracy", "tpr", "fpr")]
     assert cells[4] == "not measured"  # a ceiling of the live handshake ratio is not measured
     assert "W/L/H/S" in page and "W/L/Wv/H" not in page
+    # the newcomer's verdict, against the best constant action counted here from the test set's labels
+    from mdarqn_cli.data.logs import InteractionLogReader
+
+    records = InteractionLogReader(run / "testset" / "testset.mcap").records()
+    labels = [set(rec["oracle"]["acceptable"]) for rec in records]
+    best = max(sum(a in s for s in labels) / len(labels) for a in range(4))
+    acc = json.loads((run / "day_01" / "evaluate" / "metrics.json").read_text())["test"]["fused"]["accuracy"]
+    (verdict,) = [x for x in r.stdout.splitlines() if x.startswith(("Learned: ", "Not learned at this scale: "))]
+    assert f"day 1's accuracy {acc:.3f} is {acc - best:+.3f} against the best constant action" in verdict
+    assert verdict.startswith("Learned: ") == (acc - best >= 0.1)
+    assert verdict in page  # the report's summary says the same
 
 
 def test_progress_lines_in_a_log(demo):

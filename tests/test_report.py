@@ -491,3 +491,29 @@ def test_signs_table_marks_a_blind_day_and_a_saturated_lstm():
     assert one[col["Sign"]] == "states differ"
     assert two[col["LSTM gates saturated"]] == "60 %"
     assert two[col["Sign"]] == "blind (constant Q); LSTM saturated; one action (H)"
+
+
+def test_learning_verdict_against_the_best_constant_and_day_1(tmp_path):
+    """The newcomer's sentence (issue 11 item 4). Labels W, W/L, L/H, L: always-look scores 3/4 (hand-counted).
+    A last day at 0.875 is +0.125 over it and +0.375 over day 1's 0.5: learned. A last day at 0.8 (+0.05) is not,
+    and three days at 0.5 playing one action are flagged as such."""
+    from types import SimpleNamespace
+
+    from mdarqn_cli.report.summary import learning_verdict
+
+    write_testset(tmp_path, [[0], [0, 1], [1, 2], [1]], 0.97)
+
+    def run(*days):
+        recs = [SimpleNamespace(day=d, evaluate={"test": {"fused": {"accuracy": a, "actions": acts}}})
+                for d, (a, acts) in enumerate(days, start=1)]
+        return SimpleNamespace(root=tmp_path, days=recs)
+
+    text = learning_verdict(run((0.5, [4, 0, 0, 0]), (0.875, [1, 2, 1, 0])))
+    assert text == ("Learned: day 2's accuracy 0.875 is +0.125 against the best constant action (L look, 0.750) "
+                    "and +0.375 against day 1.")
+    text = learning_verdict(run((0.5, [4, 0, 0, 0]), (0.8, [1, 2, 1, 0])))
+    assert text.startswith("Not learned at this scale: day 2's accuracy 0.800 is +0.050 against")
+    text = learning_verdict(run(*[(0.5, [0, 4, 0, 0])] * 3))
+    assert "-0.250 against the best constant action" in text and "+0.000 against day 1" in text
+    assert "the same accuracy on all 3 evaluated days; one greedy action on 3 of 3 days." in text
+    assert learning_verdict(SimpleNamespace(root=tmp_path, days=[])) is None

@@ -35,6 +35,12 @@ def demo(config: str = typer.Option("quick", "--config", "-c", metavar="NAME|FIL
     page = report(c.run.root)
     typer.echo(summary(c))
     typer.echo(baselines_lines(c.run.root))
+    from mdarqn_cli.report.rundata import read_run
+    from mdarqn_cli.report.summary import learning_verdict
+
+    verdict = learning_verdict(read_run(c.run.root))
+    if verdict:
+        typer.echo("\n" + verdict)
     typer.echo(f"\n{cfg.days} days in {time.monotonic() - t0:.0f} s. Artifacts: {c.run.root}\n"
                f"Report: {page}\nStatus: mdarqn campaign status --run {c.run.root}")
 

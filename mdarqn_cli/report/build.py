@@ -20,7 +20,13 @@ from mdarqn_cli.protocol.rundir import STAGES, RunDir
 from mdarqn_cli.report import figures, learning
 from mdarqn_cli.report.page import Figure, Section, write_page
 from mdarqn_cli.report.rundata import RunData, read_run, sweep_member_dirs
-from mdarqn_cli.report.summary import campaign_summary, reference_accuracies, summary_table, sweep_baselines
+from mdarqn_cli.report.summary import (
+    campaign_summary,
+    learning_verdict,
+    reference_accuracies,
+    summary_table,
+    sweep_baselines,
+)
 from mdarqn_cli.report.tables import (
     Table,
     collection_table,
@@ -118,7 +124,8 @@ def decision_panels(run: RunData, out: Path) -> tuple[list[Figure], int | None]:
 
 def campaign_sections(run: RunData, out: Path) -> list[Section]:
     summary = campaign_summary(run)
-    secs = [Section("Summary", [summary_table(summary)]),
+    verdict = learning_verdict(run)
+    secs = [Section("Summary", [summary_table(summary), *([verdict] if verdict else [])]),
             Section("Progress", [progress_table(run)])]
     coll = Section("Collection (paper V-D): simulation beside the real robot", [collection_table(run)])
     if figures.collection_figure(run, out / "collection.png"):

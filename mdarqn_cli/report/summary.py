@@ -111,6 +111,42 @@ def sweep_baselines(runs: list[RunData]) -> str | None:
     return "Accuracy on the members' test sets: " + "; ".join(f"{t} ({', '.join(n)})" for t, n in seen.items()) + "."
 
 
+#: Issue 11's bar for "it learned": the last evaluated day beats the test set's best constant action by this much
+#: accuracy, and day 1 by `LEARNED_OVER_DAY_1`.
+LEARNED_MARGIN = 0.1
+LEARNED_OVER_DAY_1 = 0.05
+
+
+def learning_verdict(run: RunData) -> str | None:
+    """One sentence for a newcomer: did this campaign learn? The evaluated days' fused accuracy on the test set
+    against its best constant action and against day 1 (issue 11's bar), and on how many days the greedy policy
+    was one action (over 95 % of test steps). None before a test set and an evaluated day exist."""
+    days = [(rec.day, rec.evaluate["test"]["fused"]) for rec in run.days
+            if rec.evaluate and (rec.evaluate.get("test") or {}).get("fused")]
+    base = test_set_baselines(run.root / "testset" / "testset.mcap")
+    if not days or base is None:
+        return None
+    best = base["best_constant"]
+    (first_day, first), (last_day, last) = days[0], days[-1]
+    over_best = last["accuracy"] - best["accuracy"]
+    over_first = last["accuracy"] - first["accuracy"]
+    one_action = sum(1 for _, f in days if f.get("actions") and max(f["actions"]) > 0.95 * sum(f["actions"]))
+    against = (f"day {last_day}'s accuracy {fmt(last['accuracy'])} is {over_best:+.3f} against the best constant "
+               f"action ({_letter(best['action'])}, {fmt(best['accuracy'])})")
+    if len(days) > 1:
+        against += f" and {over_first:+.3f} against day {first_day}"
+    if over_best >= LEARNED_MARGIN and (len(days) == 1 or over_first >= LEARNED_OVER_DAY_1):
+        return f"Learned: {against}."
+    same = len({round(f["accuracy"], 6) for _, f in days}) == 1
+    detail = [f"the same accuracy on all {len(days)} evaluated days"] if same and len(days) > 1 else []
+    if one_action:
+        detail.append(f"one greedy action on {one_action} of {len(days)} days")
+    return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
+            + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
+            f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
+            "tells its states apart.")
+
+
 def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
     """Accuracy lines for the evaluation figure: the baselines, the ceiling and the paper, where known."""
     out: dict[str, float] = {}
