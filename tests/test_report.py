@@ -499,9 +499,14 @@ def test_learning_verdict_against_the_best_constant_and_day_1(tmp_path):
     and three days at 0.5 playing one action are flagged as such."""
     from types import SimpleNamespace
 
-    from mdarqn_cli.report.summary import learning_verdict
+    from mdarqn_cli.evaluation.baselines import test_set_baselines
+    from mdarqn_cli.report.summary import learning_verdict as verdict_of
 
     write_testset(tmp_path, [[0], [0, 1], [1, 2], [1]], 0.97)
+    base = test_set_baselines(tmp_path / "testset" / "testset.mcap")
+
+    def learning_verdict(r):
+        return verdict_of(r, base)
 
     def run(*days):
         recs = [SimpleNamespace(day=d, evaluate={"test": {"fused": {"accuracy": a, "actions": acts}}})

@@ -34,11 +34,13 @@ def demo(config: str = typer.Option("quick", "--config", "-c", metavar="NAME|FIL
     c.resume()
     page = report(c.run.root)
     typer.echo(summary(c))
-    typer.echo(baselines_lines(c.run.root))
     from mdarqn_cli.report.rundata import read_run
-    from mdarqn_cli.report.summary import learning_verdict
+    from mdarqn_cli.report.summary import campaign_summary, learning_verdict
 
-    verdict = learning_verdict(read_run(c.run.root))
+    run_data = read_run(c.run.root)
+    s = campaign_summary(run_data)
+    typer.echo(baselines_lines(s))
+    verdict = learning_verdict(run_data, s["baselines"])
     if verdict:
         typer.echo("\n" + verdict)
     typer.echo(f"\n{cfg.days} days in {time.monotonic() - t0:.0f} s. Artifacts: {c.run.root}\n"
@@ -59,12 +61,11 @@ def summary(c) -> str:
     return "\n".join(lines)
 
 
-def baselines_lines(root: Path) -> str:
-    """The campaign's last evaluated day beside the baselines, the ceiling and the paper (the report's summary)."""
-    from mdarqn_cli.report.rundata import read_run
-    from mdarqn_cli.report.summary import campaign_summary, summary_table
+def baselines_lines(s: dict) -> str:
+    """The campaign's last evaluated day beside the baselines, the ceiling and the paper (`campaign_summary`)."""
+    from mdarqn_cli.report.summary import summary_table
 
-    t = summary_table(campaign_summary(read_run(root)))
+    t = summary_table(s)
     width = max(len(r[0]) for r in t.rows)
     lines = ["", f"{'':{width}}  " + "  ".join(f"{c:>15}" for c in t.columns[1:])]
     lines += [f"{r[0]:{width}}  " + "  ".join(f"{v:>15}" for v in r[1:]) for r in t.rows]

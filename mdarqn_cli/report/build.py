@@ -124,7 +124,7 @@ def decision_panels(run: RunData, out: Path) -> tuple[list[Figure], int | None]:
 
 def campaign_sections(run: RunData, out: Path) -> list[Section]:
     summary = campaign_summary(run)
-    verdict = learning_verdict(run)
+    verdict = learning_verdict(run, summary["baselines"])
     secs = [Section("Summary", [summary_table(summary), *([verdict] if verdict else [])]),
             Section("Progress", [progress_table(run)])]
     coll = Section("Collection (paper V-D): simulation beside the real robot", [collection_table(run)])

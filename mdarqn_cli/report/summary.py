@@ -117,13 +117,13 @@ LEARNED_MARGIN = 0.1
 LEARNED_OVER_DAY_1 = 0.05
 
 
-def learning_verdict(run: RunData) -> str | None:
+def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     """One sentence for a newcomer: did this campaign learn? The evaluated days' fused accuracy on the test set
-    against its best constant action and against day 1 (issue 11's bar), and on how many days the greedy policy
-    was one action (over 95 % of test steps). None before a test set and an evaluated day exist."""
+    against its best constant action (`base`: `campaign_summary(run)["baselines"]`) and against day 1 (issue 11's
+    bar), and on how many days the greedy policy was one action (over 95 % of test steps). None before a test set
+    and an evaluated day exist."""
     days = [(rec.day, rec.evaluate["test"]["fused"]) for rec in run.days
             if rec.evaluate and (rec.evaluate.get("test") or {}).get("fused")]
-    base = test_set_baselines(run.root / "testset" / "testset.mcap")
     if not days or base is None:
         return None
     best = base["best_constant"]
