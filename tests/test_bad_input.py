@@ -123,7 +123,10 @@ def test_two_concurrent_campaign_new_on_one_path(tmp_path):
         assert codes == [0, 2], outs
         (loser,) = [err for rc, _, err in outs if rc == 2]
         assert len(loser.strip().splitlines()) == 1 and "Traceback" not in loser, loser
-        assert ("a campaign already exists here" in loser or "campaign is in use by pid" in loser), loser
+        # Three honest wordings, by how far the winner had got: done, running with its pid written, or
+        # holding the lock before its pid is on disk.
+        assert any(w in loser for w in ("a campaign already exists here", "campaign is in use by pid",
+                                        "campaign is in use by another process that is just starting")), loser
         assert [e["event"] for e in events(run)] == ["campaign_created"]
         assert mdarqn("campaign", "status", "--run", str(run), "--json").returncode == 0
 
