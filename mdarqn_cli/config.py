@@ -65,6 +65,11 @@ class LearnConfig:
     passes: int = 10
     minibatch: int = 25
     checkpoint_every: int = 100  # updates between in-stage checkpoints
+    #: 0: the paper's protocol, the target network is copied once a day (the update_target stage), so a day's
+    #: targets bootstrap from yesterday's network and values look one step further ahead each day. N > 0: a
+    #: named deviation (issue 11; the authors' offline learning code synced every 2,400 of 48,000 updates):
+    #: also copy it every N updates within the day.
+    target_sync_every: int = 0
 
 
 @dataclass
@@ -272,6 +277,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(0 <= cfg.learn.rms_decay < 1, f"learn.rms_decay: expected 0 <= decay < 1, got {cfg.learn.rms_decay}")
     need(cfg.learn.rms_eps > 0, f"learn.rms_eps: expected > 0, got {cfg.learn.rms_eps}")
     need(cfg.learn.grad_clip > 0, f"learn.grad_clip: expected > 0, got {cfg.learn.grad_clip}")
+    need(cfg.learn.target_sync_every >= 0,
+         f"learn.target_sync_every: expected >= 0 (0: once a day), got {cfg.learn.target_sync_every}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):
         need(getattr(cfg.learn, k) >= 1, f"learn.{k}: expected >= 1, got {getattr(cfg.learn, k)}")
     need(0 <= cfg.policy.epsilon_end <= cfg.policy.epsilon_start <= 1,

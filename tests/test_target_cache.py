@@ -146,3 +146,81 @@ def test_a_checkpoint_of_another_memory_is_refused_in_one_line(memory: ReplayMem
     smaller.cache = TargetCache(len(memory) - 1, ["gray", "depth"])
     with pytest.raises(DataError, match="not this day's"):
         restore_checkpoint(path, smaller)
+
+
+def _online(agent: DualStreamAgent) -> dict[str, torch.Tensor]:
+    return {f"{m}.{k}": v.detach().clone() for m, lr in agent.learners.items()
+            for k, v in lr.online.state_dict().items()}
+
+
+def _target(agent: DualStreamAgent) -> dict[str, torch.Tensor]:
+    return {f"{m}.{k}": v.detach().clone() for m, lr in agent.learners.items()
+            for k, v in lr.target.state_dict().items()}
+
+
+def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("every", [0, 2, 3])
+def test_target_sync_within_the_day_copies_the_online_weights_every_n_updates(memory: ReplayMemory,
+                                                                              every: int) -> None:
+    """`learn.target_sync_every` (issue 11's deviation): while update u + 1 runs, the target holds the online
+    weights as they were after update every * floor(u / every) (the day's initial weights before the first
+    copy, and all day long with the paper's 0), and each update's y uses exactly that target."""
+    agent = DualStreamAgent(model="mdqn", seed=4, precision="fp32")
+    day = LearningDay(agent, memory, passes=3, mini_buffer=10, minibatch=5, rng=np.random.default_rng(2),
+                      depth_max_mm=4000, prefetch=False, target_sync_every=every)
+    after = [_online(agent)]  # after[u]: the online weights after u updates
+    for out in day.run():
+        u = out["update"] - 1  # the update just done ran with the target of that moment
+        copied = after[every * (u // every)] if every else after[0]
+        assert _same(_target(agent), copied), f"update {u + 1}"
+        # Its targets, recomputed by hand from that network: r + gamma max_a' Q(s', a') of the rows just used.
+        k = u % day.per_pass
+        rows = day.rows[k * 5:(k + 1) * 5]
+        ref = DualStreamAgent(model="mdqn", seed=4, precision="fp32")
+        for m, lr in ref.learners.items():
+            lr.target.load_state_dict({n: copied[f"{m}.{n}"] for n in lr.target.state_dict()})
+        nxt = memory.batch(rows, ("gray", "depth"), parts=("s_next",), depth_max_mm=4000)
+        for m in ("gray", "depth"):
+            want = ref.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).numpy()
+            np.testing.assert_allclose(day.cache.get(m, rows), want, rtol=1e-6, atol=1e-7)
+        after.append(_online(agent))
+    assert day.updates == 6
+
+
+def test_a_resume_at_a_sync_point_is_bit_identical(memory: ReplayMemory) -> None:
+    """Stopped right after an update that a copy follows, saved, restored into a fresh day: the rest of the
+    day matches the uninterrupted one bit for bit (the copy is repeated from the restored online weights)."""
+    def fresh() -> LearningDay:
+        return LearningDay(DualStreamAgent(model="mdqn", seed=6, precision="fp32"), memory, passes=3,
+                           mini_buffer=10, minibatch=5, rng=np.random.default_rng(8), depth_max_mm=4000,
+                           prefetch=False, target_sync_every=2)
+
+    whole = fresh()
+    losses = [out["gray"]["td_loss"] for out in whole.run()]
+    for stop in (2, 3):
+        first = fresh()
+        run = first.run()
+        head = [next(run)["gray"]["td_loss"] for _ in range(stop)]
+        run.close()
+        saved = {k: v.clone() for k, v in first.state().items()}
+        second = fresh()
+        second.load_state(saved)
+        tail = [out["gray"]["td_loss"] for out in second.run()]
+        assert head + tail == losses
+        assert _same(second.agent.state(), whole.agent.state())
+
+
+def test_target_sync_every_is_validated_and_leaves_the_papers_fingerprint(tmp_path) -> None:
+    from mdarqn_cli.config import ConfigError, resolve
+    from mdarqn_cli.protocol.stages.learn import config_slice
+
+    assert "target_sync_every" not in config_slice(resolve(None), 1)["learn"]  # campaigns before the key
+    assert config_slice(resolve(None, overrides=["learn.target_sync_every=40"]), 1)["learn"]["target_sync_every"] == 40
+    with pytest.raises(ConfigError, match="learn.target_sync_every"):
+        resolve(None, overrides=["learn.target_sync_every=-1"])
+    with pytest.raises(ValueError):
+        LearningDay(DualStreamAgent(model="mdqn", seed=1), None, passes=1, mini_buffer=2, minibatch=1,
+                    rng=np.random.default_rng(0), depth_max_mm=4000, target_sync_every=-1)

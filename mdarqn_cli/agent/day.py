@@ -14,6 +14,13 @@ about 7,500 memory rows) runs about a third of the target forward passes and dec
 (issue 6). The cache is filled for a whole mini buffer when it is drawn; one thread decodes the next
 minibatch's s while the current update computes.
 
+`target_sync_every` N > 0 is a named deviation from the paper's protocol (issue 11): every N updates the
+online network is also copied into the target within the day (as the authors' offline learning code did
+every 2,400 updates), and the cache starts again, filled for the rest of the current mini buffer. With
+the paper's once-a-day copy a day's targets bootstrap from yesterday's network, so the Q-values can only
+look one step further ahead per day (fitted Q iteration with one iteration a day); with N they look
+`total / N` steps further.
+
 `state()` / `load_state()` hold everything a bit-exact resume needs: the agent's own `state()` (online,
 target, optimizer) beside the day's update counter, current mini buffer, generator and target cache.
 """
@@ -123,7 +130,10 @@ class LearningDay:
     """
 
     def __init__(self, agent, memory, *, passes: int, mini_buffer: int, minibatch: int,
-                 rng: np.random.Generator, depth_max_mm: int, prefetch: bool = True) -> None:
+                 rng: np.random.Generator, depth_max_mm: int, prefetch: bool = True,
+                 target_sync_every: int = 0) -> None:
+        if target_sync_every < 0:
+            raise ValueError(f"target_sync_every must be >= 0, got {target_sync_every}")
         self.agent, self.memory = agent, memory
         self.streams = list(agent.streams)
         self.mini_buffer, self.batch, self.depth_max_mm = mini_buffer, minibatch, depth_max_mm
@@ -134,6 +144,13 @@ class LearningDay:
         self.rng = rng
         self.cache = TargetCache(len(memory), self.streams)
         self.prefetch = prefetch
+        self.target_sync_every = int(target_sync_every)
+
+    def due_for_sync(self) -> bool:
+        """Whether the target is copied before the next update: after every `target_sync_every`-th update
+        (never before the first; the day's start is the update_target stage's copy)."""
+        n = self.target_sync_every
+        return n > 0 and 0 < self.updates < self.total and self.updates % n == 0
 
     def run(self) -> Iterator[dict[str, Any]]:
         """Update until the day's `total` updates are done, from wherever the day stands.
@@ -154,8 +171,17 @@ class LearningDay:
                 if k == 0:
                     self.rows = memory.sample(self.mini_buffer, self.rng)
                 rows = self.rows
-                if agent.gamma > 0 and (k == 0 or not cache.known[rows].all()):  # (a resume inside a pass)
-                    fill_targets(agent, memory, cache, rows[:self.per_pass * b], streams, self.depth_max_mm, b)
+                fill_from = 0
+                if self.due_for_sync():
+                    # Idempotent at a given update count (the copy of the same online weights), so a resume
+                    # from the checkpoint written just before it repeats it exactly.
+                    agent.sync_target()
+                    cache = self.cache = TargetCache(len(memory), streams)
+                    fill_from = k * b
+                if agent.gamma > 0 and (k == 0 or not cache.known[rows[fill_from:self.per_pass * b]].all()):
+                    # a new mini buffer, a resume inside a pass, or a copied target
+                    fill_targets(agent, memory, cache, rows[fill_from:self.per_pass * b], streams,
+                                 self.depth_max_mm, b)
                 mb_rows = rows[k * b:(k + 1) * b]
                 raw = ahead.result() if ahead is not None else decode(memory, mb_rows, streams, self.depth_max_mm)
                 ahead = None

@@ -54,6 +54,8 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
     learn = asdict(cfg.learn)
     if learn["optimizer"] == "rmsprop":  # the paper's: fingerprints from before the key existed still hold
         del learn["optimizer"]
+    if learn["target_sync_every"] == 0:  # likewise the paper's once-a-day sync
+        del learn["target_sync_every"]
     return {**agent_slice(cfg), "learn": learn, "memory_days": memory_days(cfg, day)}
 
 
@@ -113,7 +115,7 @@ def run(ctx) -> dict[str, Any]:
     agent = load_agent(cfg, ctx.input("update_target") / AGENT_STATE if ctx.day > 1 else None)
     day = LearningDay(agent, build_memory(ctx), passes=lc.passes, mini_buffer=lc.mini_buffer,
                       minibatch=lc.minibatch, rng=rng_for(cfg.seed, ctx.day, NAME), depth_max_mm=cfg.depth_max_mm,
-                      prefetch=PREFETCH)
+                      prefetch=PREFETCH, target_sync_every=lc.target_sync_every)
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
     if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
         metrics_len = restore_checkpoint(ckpt, day)
