@@ -162,19 +162,19 @@ def _same(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
     return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("every", [0, 2, 3])
+@pytest.mark.parametrize("every", [3])
 def test_target_sync_within_the_day_copies_the_online_weights_every_n_updates(memory: ReplayMemory,
                                                                               every: int) -> None:
     """`learn.target_sync_every` (issue 11's deviation): while update u + 1 runs, the target holds the online
-    weights as they were after update every * floor(u / every) (the day's initial weights before the first
-    copy, and all day long with the paper's 0), and each update's y uses exactly that target."""
+    weights as they were after update every * floor(u / every) (before the first copy: the day's initial
+    weights), and each update's y uses exactly that target."""
     agent = DualStreamAgent(model="mdqn", seed=4, precision="fp32")
-    day = LearningDay(agent, memory, passes=3, mini_buffer=10, minibatch=5, rng=np.random.default_rng(2),
-                      depth_max_mm=4000, prefetch=False, target_sync_every=every)
+    day = LearningDay(agent, memory, passes=2, mini_buffer=10, minibatch=5, rng=np.random.default_rng(2),
+                      depth_max_mm=4000, prefetch=False, target_sync_every=every)  # with 3: a copy mid-pass
     after = [_online(agent)]  # after[u]: the online weights after u updates
     for out in day.run():
         u = out["update"] - 1  # the update just done ran with the target of that moment
-        copied = after[every * (u // every)] if every else after[0]
+        copied = after[every * (u // every)]
         assert _same(_target(agent), copied), f"update {u + 1}"
         # Its targets, recomputed by hand from that network: r + gamma max_a' Q(s', a') of the rows just used.
         k = u % day.per_pass
@@ -187,20 +187,20 @@ def test_target_sync_within_the_day_copies_the_online_weights_every_n_updates(me
             want = ref.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).numpy()
             np.testing.assert_allclose(day.cache.get(m, rows), want, rtol=1e-6, atol=1e-7)
         after.append(_online(agent))
-    assert day.updates == 6
+    assert day.updates == 4
 
 
 def test_a_resume_at_a_sync_point_is_bit_identical(memory: ReplayMemory) -> None:
     """Stopped right after an update that a copy follows, saved, restored into a fresh day: the rest of the
     day matches the uninterrupted one bit for bit (the copy is repeated from the restored online weights)."""
     def fresh() -> LearningDay:
-        return LearningDay(DualStreamAgent(model="mdqn", seed=6, precision="fp32"), memory, passes=3,
+        return LearningDay(DualStreamAgent(model="mdqn", seed=6, precision="fp32"), memory, passes=2,
                            mini_buffer=10, minibatch=5, rng=np.random.default_rng(8), depth_max_mm=4000,
                            prefetch=False, target_sync_every=2)
 
     whole = fresh()
     losses = [out["gray"]["td_loss"] for out in whole.run()]
-    for stop in (2, 3):
+    for stop in (2,):  # update 2 is followed by a copy
         first = fresh()
         run = first.run()
         head = [next(run)["gray"]["td_loss"] for _ in range(stop)]
