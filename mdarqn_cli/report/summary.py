@@ -31,7 +31,8 @@ def _letter(action: str) -> str:
 
 def paper_setting_differences(run: RunData) -> list[str]:
     """How a campaign departs from the setting of the paper's Table I (both streams, attention, penalty 0.1,
-    centred RMSProp, the loss at all 8 steps as the authors' code had it): e.g. experiments/paper-sim.yaml."""
+    centred RMSProp, the loss at all 8 steps as the authors' code had it, the target copied once a day): e.g.
+    experiments/paper-sim.yaml."""
     out = []
     if run.model == "mdarqn" and not run.attention:
         out.append("no attention")
@@ -43,6 +44,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"optimizer {run.get('learn.optimizer')}")
     if run.model == "mdarqn" and run.get("agent.loss_steps", "all") != "all":
         out.append("loss on step 8 only")
+    if run.get("learn.target_sync_every", 0):
+        out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
     return out
 
 
