@@ -151,7 +151,8 @@ class DualStreamAgent:
         return self.learners[stream].target_max_q(s_next)
 
     def sync_target(self) -> None:
-        """Copy online -> target in every stream (the update_target stage, once per day)."""
+        """Copy online -> target in every stream (the update_target stage, once per day; with
+        `learn.target_sync_every` also within the day, `LearningDay`)."""
         for learner in self.learners.values():
             learner.sync_target()
 

@@ -8,11 +8,11 @@ stream learns from its own modality with the same sampled experiences. Each upda
     L   = sum over batch and t of Huber(Q_t(s, a) - y_t)   (TD error clipped to [-1, 1])
 
 (`StreamLearner.update`). The bootstrap term max_a' Q_target,t(s', a') of an experience is computed the first
-time it is drawn and kept (`TargetCache`): the target network is fixed for the whole day (it changes only in
-update_target), so this is the same y as recomputing it every time, while a paper-scale day (20,000 draws over
-about 7,500 memory rows) runs about a third of the target forward passes and decodes s' only for those
-(issue 6). The cache is filled for a whole mini buffer when it is drawn; one thread decodes the next
-minibatch's s while the current update computes.
+time it is drawn and kept (`TargetCache`): the target network is fixed between copies (in the paper's
+protocol the whole day: it changes only in update_target), so this is the same y as recomputing it every
+time, while a paper-scale day (20,000 draws over about 7,500 memory rows) runs about a third of the target
+forward passes and decodes s' only for those (issue 6). The cache is filled for a whole mini buffer when it
+is drawn; one thread decodes the next minibatch's s while the current update computes.
 
 `target_sync_every` N > 0 is a named deviation from the paper's protocol (issue 11): every N updates the
 online network is also copied into the target within the day (as the authors' offline learning code did

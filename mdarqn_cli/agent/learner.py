@@ -191,8 +191,9 @@ class StreamLearner:
     def target_max_q(self, s_next: torch.Tensor) -> torch.Tensor:
         """max_a' Q_target,t(s', a') [B, T] (float32) at every time step t of the target network.
 
-        The target network changes only at `sync_target` (once per day), so a caller may keep these values
-        per experience and pass them back as the batch's "q_next_max" (the learn stage does).
+        The target network changes only at `sync_target` (once per day, or every `target_sync_every` updates of
+        the day), so until the next copy a caller may keep these values per experience and pass them back as
+        the batch's "q_next_max" (the learn stage does).
         """
         with self.autocast():
             q_next = self.target(s_next.to(self.device)).q.float()
