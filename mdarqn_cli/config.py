@@ -86,6 +86,9 @@ class AugmentConfig:
     """Paper V-E: a random crop and a mirrored random crop per experience."""
 
     enabled: bool = True
+    #: False: a named deviation (issue 11), the second variant is not mirrored (two random crops). A simulated
+    #: person holds out the right hand; its mirror image is a left hand no test step shows (README, probe).
+    mirror: bool = True
 
 
 @dataclass

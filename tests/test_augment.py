@@ -63,6 +63,22 @@ def test_plan_pairs_plain_and_mirrored_and_stays_inside_the_frame():
         plan.validate(n_steps=100)
 
 
+def test_without_the_mirror_the_same_boxes_and_no_flag():
+    """`augment.mirror: false` (issue 11's deviation): the boxes the paper's plan draws, none mirrored."""
+    paper = make_plan(np.arange(40), augment=True, rng=np.random.default_rng(3))
+    plain = make_plan(np.arange(40), augment=True, rng=np.random.default_rng(3), mirror=False)
+    assert np.array_equal(paper.mirror, np.tile([False, True], 40)) and not plain.mirror.any()
+    assert all(np.array_equal(getattr(paper, k), getattr(plain, k)) for k in ("step", "x0", "y0"))
+
+
+def test_the_mirror_key_leaves_the_papers_augment_fingerprint():
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.protocol.stages.augment import config_slice
+
+    assert config_slice(resolve(None), 1) == {"augment": True, "seed": 0}  # as before the key existed
+    assert config_slice(resolve(None, overrides=["augment.mirror=false"]), 1)["mirror"] is False
+
+
 def test_no_augmentation_is_one_centre_crop():
     plan = make_plan([3, 4, 5], augment=False, rng=np.random.default_rng(2))
     assert list(plan.step) == [3, 4, 5]

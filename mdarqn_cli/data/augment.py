@@ -64,11 +64,13 @@ def centre_box() -> tuple[int, int]:
     return (WIDTH - CROP) // 2, (HEIGHT - CROP) // 2
 
 
-def make_plan(steps: np.ndarray | list[int], augment: bool, rng: np.random.Generator) -> AugmentationPlan:
+def make_plan(steps: np.ndarray | list[int], augment: bool, rng: np.random.Generator,
+              mirror: bool = True) -> AugmentationPlan:
     """The plan for the given source experiences (paper V-E).
 
     With `augment`, each step yields two rows, in this order: a random crop, then a mirrored random crop
-    (each with its own uniformly drawn box). Without, one centre-cropped row per step.
+    (each with its own uniformly drawn box). Without, one centre-cropped row per step. `mirror=False` (a
+    named deviation, `augment.mirror`) leaves the second crop unmirrored: the same boxes, drawn alike.
     """
     steps = np.asarray(steps, dtype=np.int64)
     n = steps.shape[0]
@@ -78,9 +80,9 @@ def make_plan(steps: np.ndarray | list[int], augment: bool, rng: np.random.Gener
                                 mirror=np.zeros(n, bool))
     x0 = rng.integers(0, WIDTH - CROP + 1, size=(n, 2), dtype=np.int64)
     y0 = rng.integers(0, HEIGHT - CROP + 1, size=(n, 2), dtype=np.int64)
-    mirror = np.tile(np.array([False, True]), (n, 1))
+    flags = np.tile(np.array([False, bool(mirror)]), (n, 1))
     return AugmentationPlan(step=np.repeat(steps, 2), x0=x0.reshape(-1), y0=y0.reshape(-1),
-                            mirror=mirror.reshape(-1))
+                            mirror=flags.reshape(-1))
 
 
 def apply_crop(frames: np.ndarray, x0: int, y0: int, mirror: bool) -> np.ndarray:

@@ -44,6 +44,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"optimizer {run.get('learn.optimizer')}")
     if run.model == "mdarqn" and run.get("agent.loss_steps", "all") != "all":
         out.append("loss on step 8 only")
+    if run.get("augment.enabled", True) and not run.get("augment.mirror", True):
+        out.append("augmentation without the mirror")
     if run.get("learn.target_sync_every", 0):
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
     return out

@@ -1,7 +1,8 @@
 """Stage `augment`: the day's augmentation plan (paper V-E; DESIGN.md section 4).
 
-Two variants per experience (random crop; mirrored random crop) or, with `augment.enabled: false`, one
-centre crop. Only the plan is stored; the replay memory cuts the crops when it reads the frames.
+Two variants per experience (random crop; mirrored random crop; with `augment.mirror: false`, a named
+deviation, two random crops) or, with `augment.enabled: false`, one centre crop. Only the plan is stored;
+the replay memory cuts the crops when it reads the frames.
 """
 
 from __future__ import annotations
@@ -20,7 +21,10 @@ PLAN = "plan.npz"
 
 
 def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
-    return {"augment": cfg.augment.enabled, "seed": cfg.seed}
+    out = {"augment": cfg.augment.enabled, "seed": cfg.seed}
+    if not cfg.augment.mirror:  # the paper's mirror leaves fingerprints from before the key as they were
+        out["mirror"] = False
+    return out
 
 
 def inputs(day: int, cfg: CampaignConfig) -> dict[str, tuple[int, str]]:
@@ -32,7 +36,8 @@ def run(ctx) -> dict[str, Any]:
     from mdarqn_cli.protocol.stages.collect import LOG
 
     n = len(InteractionLogReader(ctx.input("collect") / LOG))
-    plan = make_plan(np.arange(n), ctx.cfg.augment.enabled, rng_for(ctx.cfg.seed, ctx.day, NAME))
+    plan = make_plan(np.arange(n), ctx.cfg.augment.enabled, rng_for(ctx.cfg.seed, ctx.day, NAME),
+                     mirror=ctx.cfg.augment.mirror)
     plan.validate(n_steps=n)
     plan.save(ctx.work / PLAN)
     return {"experiences": n, "variants": len(plan), "mirrored": int(plan.mirror.sum())}
