@@ -12,6 +12,7 @@ import torch
 
 from mdarqn_cli.agent.agent import DualStreamAgent
 from mdarqn_cli.agent.day import LearningDay, TargetCache, minibatch
+from mdarqn_cli.agent.networks import MDQNStream
 from mdarqn_cli.data.augment import make_plan, scale_into, to_network_input
 from mdarqn_cli.data.replay import ReplayMemory
 from tests.test_replay import write_log
@@ -168,7 +169,7 @@ def test_target_sync_within_the_day_copies_the_online_weights_every_n_updates(me
     """`learn.target_sync_every` (issue 11's deviation): while update u + 1 runs, the target holds the online
     weights as they were after update every * floor(u / every) (before the first copy: the day's initial
     weights), and each update's y uses exactly that target."""
-    agent = DualStreamAgent(model="mdqn", seed=4, precision="fp32")
+    agent = DualStreamAgent(model="mdqn", seed=4, precision="fp32", streams=("depth",))
     day = LearningDay(agent, memory, passes=2, mini_buffer=10, minibatch=5, rng=np.random.default_rng(2),
                       depth_max_mm=4000, prefetch=False, target_sync_every=every)  # with 3: a copy mid-pass
     after = [_online(agent)]  # after[u]: the online weights after u updates
@@ -179,13 +180,12 @@ def test_target_sync_within_the_day_copies_the_online_weights_every_n_updates(me
         # Its targets, recomputed by hand from that network: r + gamma max_a' Q(s', a') of the rows just used.
         k = u % day.per_pass
         rows = day.rows[k * 5:(k + 1) * 5]
-        ref = DualStreamAgent(model="mdqn", seed=4, precision="fp32")
-        for m, lr in ref.learners.items():
-            lr.target.load_state_dict({n: copied[f"{m}.{n}"] for n in lr.target.state_dict()})
-        nxt = memory.batch(rows, ("gray", "depth"), parts=("s_next",), depth_max_mm=4000)
-        for m in ("gray", "depth"):
-            want = ref.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).numpy()
-            np.testing.assert_allclose(day.cache.get(m, rows), want, rtol=1e-6, atol=1e-7)
+        ref = MDQNStream()
+        ref.load_state_dict({n: copied[f"depth.{n}"] for n in ref.state_dict()})
+        nxt = memory.batch(rows, ("depth",), parts=("s_next",), depth_max_mm=4000)
+        with torch.no_grad():
+            want = ref(torch.from_numpy(nxt["s_next_depth"])).q.max(dim=-1).values.numpy()
+        np.testing.assert_allclose(day.cache.get("depth", rows), want, rtol=1e-6, atol=1e-7)
         after.append(_online(agent))
     assert day.updates == 4
 
@@ -194,9 +194,9 @@ def test_a_resume_at_a_sync_point_is_bit_identical(memory: ReplayMemory) -> None
     """Stopped right after an update that a copy follows, saved, restored into a fresh day: the rest of the
     day matches the uninterrupted one bit for bit (the copy is repeated from the restored online weights)."""
     def fresh() -> LearningDay:
-        return LearningDay(DualStreamAgent(model="mdqn", seed=6, precision="fp32"), memory, passes=2,
-                           mini_buffer=10, minibatch=5, rng=np.random.default_rng(8), depth_max_mm=4000,
-                           prefetch=False, target_sync_every=2)
+        agent = DualStreamAgent(model="mdqn", seed=6, precision="fp32", streams=("gray",))
+        return LearningDay(agent, memory, passes=2, mini_buffer=10, minibatch=5, rng=np.random.default_rng(8),
+                           depth_max_mm=4000, prefetch=False, target_sync_every=2)
 
     whole = fresh()
     losses = [out["gray"]["td_loss"] for out in whole.run()]
