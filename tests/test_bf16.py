@@ -15,11 +15,14 @@ once learnt), which is what the decisions test.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from synthetic import PAYS, minibatch, scenes
 
 from mdarqn_cli.agent.agent import DualStreamAgent
+from mdarqn_cli.hardware import cpu_has_bf16
 
 Q_TOL = 0.05
 Q_TOL_TRAINED = 0.05
@@ -39,6 +42,9 @@ def trained(precision: str, updates: int = UPDATES) -> tuple[np.ndarray, np.ndar
     return fused, q["gray"], test_side
 
 
+@pytest.mark.skipif(not cpu_has_bf16() and os.environ.get("MDARQN_SLOW") != "1",
+                    reason="no bf16 matrix units on this CPU: bf16 is emulated (about 7x slower than fp32, 2 "
+                           "minutes) and `precision: auto` never picks it; set MDARQN_SLOW=1")
 def test_bf16_learns_the_same_decisions_on_the_synthetic_task() -> None:
     f32, q32, side = trained("fp32")
     f16, q16, _ = trained("bf16")

@@ -38,7 +38,7 @@ def test_calibrate_command_prints_json_for_the_three_policies():
     result = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--json", "--seed", "2", "--ceiling-steps", "0"])
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
-    assert set(data) == set(POLICIES) | {"labels", "ceiling", "consistency", "seconds"}
+    assert set(data) == set(POLICIES) | {"labels", "ceiling", "consistency", "margin", "seconds"}
     assert data["ceiling"] is None  # not measured: said so, not a number
     for p in POLICIES:
         row = data[p]
@@ -50,3 +50,33 @@ def test_calibrate_command_prints_json_for_the_three_policies():
     assert data["cyclic"]["attempts"] == 0 and data["always_handshake"]["attempts"] == 40
     assert data["labels"]["steps"] == 40
     assert all(0.0 <= v <= 1.0 for v in data["labels"]["constant"].values())
+
+
+def _info(cues: list[dict], acceptable: list[int]) -> dict:
+    return {"cues": cues, "oracle": {"acceptable": acceptable}}
+
+
+def _person(**kw) -> dict:
+    base = {"slot": 0, "distance": 1.5, "bearing": 0.0, "facing": 1.0, "speed": 0.0, "radial": 0.0,
+            "hand_out": 0.0, "photo": False, "waving": False}
+    return {**base, **kw}
+
+
+def test_margin_observer_is_right_half_the_time_on_a_threshold_and_always_far_from_one():
+    from mdarqn_cli.config_sim import SimConfig
+    from mdarqn_cli.constants import LOOK, WAVE
+    from mdarqn_cli.envs.sim.calibrate import margin
+
+    cfg = SimConfig()
+    # Standing, facing, no hand out: rule 3 (look or wave) within engage_range_m, rule 5 (best: wait) beyond.
+    # Exactly at the range, a symmetric distance error crosses it half the time; at 1.5 m a 5 % error never does.
+    on_edge = _info([_person(distance=cfg.engage_range_m)], [LOOK, WAVE])
+    far = _info([_person(distance=1.5)], [LOOK, WAVE])
+    noise = {"d": {"distance": 0.05}}
+    edge = margin([on_edge] * 800, cfg, levels=noise)["d"]["accuracy"]
+    assert abs(edge - 0.5) < 4 * (0.25 / 800) ** 0.5  # binomial, 4 standard errors
+    assert margin([far] * 200, cfg, levels=noise)["d"]["accuracy"] == 1.0
+    # Without reading errors the observer is the oracle itself.
+    assert margin([on_edge, far], cfg, levels={"none": {}})["none"]["accuracy"] == 1.0
+    # Seeded: the same figures again.
+    assert margin([on_edge] * 50, cfg, seed=3, levels=noise) == margin([on_edge] * 50, cfg, seed=3, levels=noise)

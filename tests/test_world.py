@@ -145,7 +145,9 @@ def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidd
 # -- outcomes follow the cues; calibration -----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def walk():
-    gains = ReturnGains(every=1)
+    # Every other look/wave state and every sixth wait state branches 30-step continuations: about half the cost
+    # of branching all, still over 50 states of each kind.
+    gains = ReturnGains(every=2, wait_every=6)
     infos = uniform_states(1200, held_out_seeds(8, 3), visit=gains)
     return infos, gains
 

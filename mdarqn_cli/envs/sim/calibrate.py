@@ -17,19 +17,32 @@ Everything runs on held-out world seeds (`held_out_seeds`), never the seeds camp
   waving and over looking. Each continuation is played by the oracle policy from the same snapshot of the
   world. A return-maximising learner can only learn to wait where waiting pays: where that gain is about 0,
   a gesture is free and "always wave" is as good in return as the labels.
+- **Margin**: how many labels sit on a rule's threshold? The same observer as the ceiling's, but reading each
+  continuous cue with a random error (`PERCEPTION_NOISE`: distance and gait speed relative, facing, radial
+  velocity and how far the hand is out absolute), applies the rules; its accuracy against the exact labels.
+  Near 1 at a small error, the labels are what a person sees at a glance, not knife-edge geometry: a
+  learner that stays far below the ceiling is held back by what it has learnt to see, not by the labels.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from dataclasses import fields as dataclass_fields
 
 import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
+from mdarqn_cli.envs.sim.cues import Cue
 
 POLICIES: tuple[str, ...] = ("cyclic", "oracle", "always_handshake")
+#: Standard deviations of the margin observer's reading errors (module docstring): distance and speed as a
+#: fraction of the value, facing (a cosine), radial velocity (m/s) and hand out (0..1) absolute.
+PERCEPTION_NOISE: dict[str, dict[str, float]] = {
+    "small": {"distance": 0.05, "facing": 0.1, "speed": 0.2, "radial": 0.1, "hand_out": 0.1},
+    "medium": {"distance": 0.10, "facing": 0.2, "speed": 0.35, "radial": 0.2, "hand_out": 0.2},
+}
 #: Held-out world seeds start here, far from the small seeds that tests and campaigns use.
 HELD_OUT_BASE = 900_000
 
@@ -151,6 +164,35 @@ def ceiling(infos: Sequence[dict]) -> dict:
     return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"], "steps": m["steps"]}
 
 
+def misread(cue: Cue, noise: dict[str, float], rng: np.random.Generator) -> Cue:
+    """`cue` as read by an observer with the reading errors `noise` (standard deviations; see
+    `PERCEPTION_NOISE`): distance and speed off by a relative error, facing, radial velocity and hand out by
+    an absolute one, each clipped to its range. Which cue is the photo, and who is in view, are read exactly."""
+    e = {k: float(rng.normal(0.0, noise.get(k, 0.0))) for k in ("distance", "facing", "speed", "radial", "hand_out")}
+    return replace(cue, distance=cue.distance * (1.0 + e["distance"]),
+                   facing=float(np.clip(cue.facing + e["facing"], -1.0, 1.0)),
+                   speed=max(0.0, cue.speed * (1.0 + e["speed"])), radial=cue.radial + e["radial"],
+                   hand_out=float(np.clip(cue.hand_out + e["hand_out"], 0.0, 1.0)))
+
+
+def margin(infos: Sequence[dict], config: SimConfig | None = None, seed: int = 0,
+           levels: dict[str, dict[str, float]] | None = None) -> dict:
+    """The margin observer's accuracy at each level of reading error (module docstring): the rules applied
+    to the misread cues of every state of `infos`, scored against its exact acceptable set."""
+    from mdarqn_cli.envs.sim.task import oracle
+
+    cfg = config or SimConfig()
+    fields = {f.name for f in dataclass_fields(Cue)}
+    states = [([Cue(**{k: v for k, v in c.items() if k in fields}) for c in info["cues"]],
+               info["oracle"]["acceptable"]) for info in infos]
+    out: dict = {"steps": len(states)}
+    for k, (name, noise) in enumerate((levels or PERCEPTION_NOISE).items()):
+        rng = np.random.default_rng([int(seed), k])
+        hits = sum(oracle([misread(c, noise, rng) for c in cues], cfg)["best"] in acc for cues, acc in states)
+        out[name] = {"accuracy": hits / len(states) if states else None, "noise": dict(noise)}
+    return out
+
+
 def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (SocialInteractionEnv)
     total = 0.0
     action = first
@@ -225,7 +267,7 @@ def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
 
 def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: SimConfig | None = None,
                  ceiling_steps: int = 400, failure_penalty: float = 0.1, progress: Callable | None = None) -> dict:
-    """Everything `mdarqn env calibrate` prints: fixed policies, labels, ceiling, consistency."""
+    """Everything `mdarqn env calibrate` prints: fixed policies, labels, ceiling, consistency, margin."""
     seeds = held_out_seeds(n_seeds, seed)
     tick = progress or (lambda name: None)
     report: dict = {}
@@ -237,6 +279,7 @@ def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: Si
     infos = uniform_states(steps, seeds, config, failure_penalty=failure_penalty, visit=gains)
     report["labels"] = label_stats(infos)
     report["consistency"] = consistency(infos, gains)
+    report["margin"] = margin(infos, config, seed)
     tick("ceiling")
     report["ceiling"] = ceiling(uniform_states(ceiling_steps, seeds, config, render=True,
                                                failure_penalty=failure_penalty)) if ceiling_steps else None
