@@ -124,8 +124,10 @@ def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidd
     if obs is None:
         obs, _, _, _, info = env.step(WAIT)
     crowd, r = env.crowd, env.robot
-    # end_step ran after the frames; it moves nobody, but may have let someone leave or arrive
+    # end_step ran after the frames; it moves nobody, but may have let someone leave or arrive, and an arrival
+    # may take the slot of someone who just left (not yet dressed: the frames never showed them)
     assume({q.slot for q in crowd.active()} == set(env.frame_start))
+    assume(all(q.dressed for q in crowd.active()))
     before = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1), env.config)
     p = crowd.people[who]
     for k, v in hidden.items():
