@@ -11,6 +11,12 @@ from pathlib import Path
 import pytest
 from cli import SMOKE, mdarqn
 
+# Two-day smoke campaigns in real worker processes, 40-80 s a test on 2 cores (2 minutes without bf16 units):
+# the slow tier. tests/test_soak.py also holds 2-worker collects, killed at random, to serial twins' bytes.
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                                 reason="2-worker collect campaigns (2-4 minutes): set MDARQN_SLOW=1")]
+
 
 def sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
@@ -40,10 +46,6 @@ def test_two_workers_write_the_same_log(serial, tmp_path):
     assert logs_after_two_days(tmp_path, 2) == serial
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="a 2-worker collect killed and resumed (about 50 s on 2 cores); tests/test_soak.py kills "
-                           "2-worker collects too; set MDARQN_SLOW=1")
 def test_kill_inside_parallel_collect_resumes_to_the_same_log(serial, tmp_path):
     # smoke: 12 steps in episodes of 4; crash point 6 of day 2 = just after the 1st step of episode 2
     assert logs_after_two_days(tmp_path, 2, crash_at="collect:2:6") == serial
@@ -67,10 +69,6 @@ def _spawned_children(pid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc to find the worker processes")
-@pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="a killed collect worker and a resume (about 50 s on 2 cores); tests/test_soak.py kills "
-                           "2-worker collects too; set MDARQN_SLOW=1")
 def test_a_killed_worker_fails_the_stage_in_one_line_and_resume_finishes(serial, tmp_path):
     """SIGKILL one real worker process mid-collect: the stage must fail promptly (multiprocessing.Pool
     would wait forever for the lost episode), say so in one line, keep what was logged, and resume to the

@@ -4,6 +4,7 @@ with artifacts byte-identical to an uninterrupted twin. Real processes, real kil
 from __future__ import annotations
 
 import json
+import os
 import signal
 from pathlib import Path
 
@@ -73,6 +74,10 @@ def test_twin_is_complete(twin):
     assert not any(".partial" in k for k in h)
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="about 35 s; the kill between checkpoints, the harder path, runs by default: "
+                           "set MDARQN_SLOW=1")
 def test_kill_in_day3_learn_after_a_checkpoint(twin, tmp_path):
     # day 3 learn: crash points after update 1 (1), update 2 (2), update 2's checkpoint (3), update 3 (4), ...
     run, held = killed(tmp_path, "learn:3:3")
@@ -134,6 +139,10 @@ def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
     assert r.returncode == 2 and "shared with the parent" in r.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="three stages in three processes, about 30 s; the fork without overrides runs by "
+                           "default: set MDARQN_SLOW=1")
 def test_fork_with_an_override_differs_from_its_day(twin, tmp_path):
     fork = tmp_path / "smoke"
     mdarqn("campaign", "fork", str(twin), str(fork), "--from-day", "3", "--set", "learn.lr=0.01")
