@@ -50,6 +50,11 @@ def test_calibrate_command_prints_json_for_the_three_policies():
     assert data["cyclic"]["attempts"] == 0 and data["always_handshake"]["attempts"] == 40
     assert data["labels"]["steps"] == 40
     assert all(0.0 <= v <= 1.0 for v in data["labels"]["constant"].values())
+    # the margin observer re-judges the same 40 states, at both levels of reading error
+    assert data["margin"]["steps"] == 40 and set(data["margin"]) == {"steps", "small", "medium"}
+    assert all(0.0 <= data["margin"][k]["accuracy"] <= 1.0 for k in ("small", "medium"))
+    table = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--seed", "2", "--ceiling-steps", "0"]).output
+    assert "margin (the rules on misread cues, 40 steps)" in table and max(map(len, table.splitlines())) <= 80
 
 
 def _info(cues: list[dict], acceptable: list[int]) -> dict:

@@ -77,8 +77,9 @@ def calibration_table(r: dict) -> str:
         lines += ["ceiling               not measured (--ceiling-steps 0)"]
     if r.get("margin"):
         mg = r["margin"]
-        lines += [f"margin: the ceiling's rules on misread cues ({mg['steps']} steps; near 1 = no knife-edge labels)",
-                  "  " + "  ".join(f"{k} error {_v(v['accuracy'])}" for k, v in mg.items() if k != "steps")]
+        lines += [f"margin (the rules on misread cues, {mg['steps']} steps)",
+                  "  " + "  ".join(f"{k} error {_v(v['accuracy'])}" for k, v in mg.items() if k != "steps")
+                  + "   [near 1: no knife-edge labels]"]
     lines += [f"consistency ({con['horizon']}-step returns, {con['look_wave_states']} look/wave states)",
               f"  handshake reward where labelled  {_v(con['handshake_reward_when_labelled'])}   [>= 0.6]",
               f"  handshake reward otherwise       {_v(con['handshake_reward_otherwise'])}   [<= 0]",
