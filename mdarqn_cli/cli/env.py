@@ -35,8 +35,9 @@ def calibrate(
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     quiet: bool = QuietOption,
 ) -> None:
-    """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling and
-    whether rewards prefer the labels, on held-out seeds (targets in brackets; issue 10)."""
+    """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling, the
+    margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
+    on held-out seeds (targets in brackets; issue 10)."""
     from mdarqn_cli.envs.sim.calibrate import world_report
     from mdarqn_cli.errors import UserError
 
