@@ -218,3 +218,32 @@ def test_the_probe_scores_each_rule_on_the_steps_it_decided():
     assert out["6"]["accuracy"] == 1.0 and out["6"]["steps"] == 1
     assert out["3"] == {"cue": "facing, near", "steps": 0, "accuracy": None}
     assert set(out) == {"1", "2", "3", "4", "5", "6"}
+
+
+def test_the_probe_s_shift_moves_a_stack_by_hand_and_keeps_the_minibatch_order():
+    import numpy as np
+    import torch
+
+    from mdarqn_cli.evaluation.probe import random_shift, translate
+
+    x = torch.arange(2 * 4 * 5, dtype=torch.float32).reshape(2, 4, 5)  # [T, H, W]
+    down_left = translate(x, 1, -2)  # out[t, i, j] = x[t, clip(i - 1), clip(j + 2)]
+    assert down_left[0].tolist() == [[2, 3, 4, 4, 4], [2, 3, 4, 4, 4], [7, 8, 9, 9, 9], [12, 13, 14, 14, 14]]
+    assert torch.equal(down_left[1], down_left[0] + 20)  # both frames of the stack move alike
+    assert torch.equal(translate(x, 0, 0), x)
+    batch = torch.stack([x, x + 100])
+    assert random_shift(batch, 0, np.random.default_rng(0)) is batch
+    moved = random_shift(batch, 1, np.random.default_rng(3))
+    offsets = np.random.default_rng(3).integers(-1, 2, size=(2, 2))  # the same draws, by hand
+    for k in range(2):
+        assert torch.equal(moved[k], translate(batch[k], *map(int, offsets[k])))
+
+
+def test_probe_refuses_a_shift_out_of_range_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", "--shift", "41"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().splitlines() == ["error: --shift must be 0-40 pixels (got 41)"]

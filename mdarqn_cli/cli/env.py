@@ -103,6 +103,9 @@ def probe(
     epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
+    shift: int = typer.Option(0, "--shift", metavar="PX",
+                              help="Move each training sample by a random offset of up to PX pixels (0-40; edges "
+                                   "replicated), the shift the campaign's random crops give. 0: centre crops only."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:
@@ -114,7 +117,10 @@ def probe(
 
     if steps < 32 or test_steps < 1 or epochs < 1:
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
-    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, progress=RichProgress(quiet or as_json))
+    if not 0 <= shift <= 40:
+        raise UserError(f"--shift must be 0-40 pixels (got {shift})")
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift,
+                       progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
     elif as_json:

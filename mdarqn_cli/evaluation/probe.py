@@ -7,6 +7,10 @@ supervised on the oracle's best action: cross-entropy with step 8's Q head as th
 action is chosen from step 8), Adam, the centre crop the agent acts on. The streams' softmax outputs are
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
 best constant action on the same steps. Nothing here touches a campaign.
+
+`shift` (`--shift PX`, default 0) moves each training sample's 8-frame stack by a random offset of up to PX
+pixels, as the campaign's random crops do (paper V-E), without their mirror. Measured on a validation split
+(README, "The simulated world"), a 10-pixel shift helps most the offered-hand cue.
 """
 
 from __future__ import annotations
@@ -114,9 +118,32 @@ def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
     return torch.from_numpy(to_network_input(frames[idx], modality, DEFAULT_DEPTH_MAX_MM))
 
 
+def translate(x: Any, dy: int, dx: int) -> Any:
+    """x [T, H, W] (a torch tensor) moved down by dy and right by dx pixels, edges replicated: out[t, i, j] =
+    x[t, clip(i - dy), clip(j - dx)]."""
+    import torch
+
+    h, w = x.shape[-2:]
+    rows = torch.clamp(torch.arange(h) - dy, 0, h - 1)
+    cols = torch.clamp(torch.arange(w) - dx, 0, w - 1)
+    return x[..., rows[:, None], cols[None, :]]
+
+
+def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
+    """Each sample's whole 8-frame stack of x [B, T, H, W] moved by its own (dy, dx), uniform in
+    [-pixels, pixels]^2 (`translate`): the offset the campaign's random crops give (paper V-E), without the mirror."""
+    import torch
+
+    if pixels <= 0:
+        return x
+    offsets = rng.integers(-pixels, pixels + 1, size=(x.shape[0], 2))
+    return torch.stack([translate(x[i], int(dy), int(dx)) for i, (dy, dx) in enumerate(offsets)])
+
+
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
-                 precision: str, advance: Callable[[int], None] | None = None) -> Any:
-    """One MDARQN stream trained on the oracle's best action (cross-entropy on step 8's Q as logits)."""
+                 precision: str, shift: int = 0, advance: Callable[[int], None] | None = None) -> Any:
+    """One MDARQN stream trained on the oracle's best action (cross-entropy on step 8's Q as logits); with
+    `shift`, each training sample is moved by a random offset of up to that many pixels (`random_shift`)."""
     import torch
 
     from mdarqn_cli.agent.networks import MDARQNStream
@@ -125,6 +152,7 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     net = MDARQNStream()
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
+    shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
     n = len(data.best)
     labels = torch.from_numpy(data.best)
     for _ in range(epochs):
@@ -132,7 +160,7 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
         for start in range(0, n - batch + 1, batch):
             idx = np.sort(order[start:start + batch])
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-                logits = net(inputs(data.frames[modality], modality, idx)).q[:, -1].float()
+                logits = net(random_shift(inputs(data.frames[modality], modality, idx), shift, shifts)).q[:, -1].float()
             loss = torch.nn.functional.cross_entropy(logits, labels[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -175,7 +203,8 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
-          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          shift: int = 0, sim: dict | None = None, workers: int = 2,
+          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -198,7 +227,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     with bar("probe: train", total=updates * len(streams)) as b:
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
-                               precision=precision, advance=b.advance)
+                               precision=precision, shift=shift, advance=b.advance)
             probs[m] = predict(net, test, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
@@ -208,7 +237,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "seconds": round(time.monotonic() - t0, 1),
+        "precision": precision, "shift_px": shift, "seconds": round(time.monotonic() - t0, 1),
     })
     return report
 
