@@ -33,7 +33,7 @@ def test_held_out_seeds_are_distinct_per_run_and_unknown_policies_are_refused():
 
 
 def test_calibrate_command_prints_json_for_the_three_policies():
-    from mdarqn_cli.cli.env import app
+    from mdarqn_cli.cli.env import app, calibration_table
 
     result = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--json", "--seed", "2", "--ceiling-steps", "0"])
     assert result.exit_code == 0, result.output
@@ -53,7 +53,7 @@ def test_calibrate_command_prints_json_for_the_three_policies():
     # the margin observer re-judges the same 40 states, at both levels of reading error
     assert data["margin"]["steps"] == 40 and set(data["margin"]) == {"steps", "small", "medium"}
     assert all(0.0 <= data["margin"][k]["accuracy"] <= 1.0 for k in ("small", "medium"))
-    table = CliRunner().invoke(app, ["calibrate", "--steps", "40", "--seed", "2", "--ceiling-steps", "0"]).output
+    table = calibration_table(data)  # what the command prints without --json
     assert "margin (the rules on misread cues, 40 steps)" in table and max(map(len, table.splitlines())) <= 80
 
 

@@ -109,6 +109,10 @@ def test_kill_during_collect(twin, tmp_path):
     assert h == {k: v for k, v in t.items() if k.startswith(("day_01", "day_02", "testset"))}
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="about 20 s; test_engine's published-without-DONE check covers the path in process: "
+                           "set MDARQN_SLOW=1")
 def test_kill_between_publish_and_done(twin, tmp_path):
     run = tmp_path / "smoke"
     mdarqn("campaign", "new", str(run), "--config", str(SMOKE), *CKPT2)
