@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 from cli import SMOKE, mdarqn
 
-# Two-day smoke campaigns in real worker processes, 40-80 s a test on 2 cores (2 minutes without bf16 units):
+# Two-day smoke campaigns in real worker processes, 37-53 s a test (or fixture) on 2 cores without bf16 units:
 # the slow tier. tests/test_soak.py also holds 2-worker collects, killed at random, to serial twins' bytes.
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                                 reason="2-worker collect campaigns (2-4 minutes): set MDARQN_SLOW=1")]
+                                 reason="2-worker collect campaigns (about 3 minutes): set MDARQN_SLOW=1")]
 
 
 def sha(p: Path) -> str:

@@ -220,7 +220,7 @@ def test_the_probe_scores_each_rule_on_the_steps_it_decided():
     assert set(out) == {"1", "2", "3", "4", "5", "6"}
 
 
-def test_the_probe_s_shift_moves_a_stack_by_hand_and_keeps_the_minibatch_order():
+def test_the_probe_s_shift_moves_a_stack_by_hand():
     import numpy as np
     import torch
 
