@@ -29,6 +29,10 @@ HAND_OUT_SHOULDER = (0.1, 0.6)
 JOINTS = ("rsf", "rsa", "re", "lsf", "lsa", "le", "rhip", "lhip")
 
 
+#: Arm and leg angles of someone standing still (JOINTS order); `Crowd._pose` starts from a copy.
+_REST_POSE = np.array([0.05, 0.08, 0.15, 0.05, 0.08, 0.15, 0.0, 0.0])
+
+
 def wrap(a: float) -> float:
     """An angle in (-pi, pi]."""
     return (a + math.pi) % (2 * math.pi) - math.pi
@@ -360,18 +364,24 @@ class Crowd:
         pushes = self._pushes(present)
         for k, p in enumerate(present):
             if p.behaviour in WALKING:
-                to_goal = p.goal - p.pos
-                dist = float(np.hypot(*to_goal))
+                # Component by component in Python floats: the same IEEE operations, in the same order, as
+                # the 2-vector numpy expressions they replace, without numpy's overhead on tiny arrays.
+                (px, py), (vx, vy), (fx, fy) = p.pos.tolist(), p.vel.tolist(), pushes[k].tolist()
+                tx, ty = float(p.goal[0]) - px, float(p.goal[1]) - py
+                dist = float(np.hypot(tx, ty))
                 want = p.speed * (min(1.0, dist / 0.6) if p.behaviour == APPROACHING else 1.0)
-                desired = to_goal / max(dist, 1e-6) * want
-                force = (desired - p.vel) / cfg.sf_tau + pushes[k]
-                p.vel = p.vel + force * dt
-                sp = float(np.hypot(*p.vel))
+                norm = max(dist, 1e-6)
+                # desired velocity toward the goal; social force = (desired - v) / tau + pushes
+                fx = (tx / norm * want - vx) / cfg.sf_tau + fx
+                fy = (ty / norm * want - vy) / cfg.sf_tau + fy
+                vx, vy = vx + fx * dt, vy + fy * dt
+                sp = float(np.hypot(vx, vy))
                 if sp > 1.3 * p.speed:
-                    p.vel *= 1.3 * p.speed / sp
-                p.pos = p.pos + p.vel * dt
-                p.pos[0] = min(max(p.pos[0], x0 + 0.25), x1 - 0.25)
-                p.pos[1] = min(max(p.pos[1], y0 - 0.5), y1 + 0.5)
+                    cap = 1.3 * p.speed / sp
+                    vx, vy = vx * cap, vy * cap
+                p.vel = np.array([vx, vy])
+                p.pos = np.array([min(max(px + vx * dt, x0 + 0.25), x1 - 0.25),
+                                  min(max(py + vy * dt, y0 - 0.5), y1 + 0.5)])
                 # Arrived, or held off the spot by someone standing there: stand where they are.
                 if p.behaviour == APPROACHING and (dist < 0.12 or (dist < 0.7 and sp < 0.15)) and sp < 0.3:
                     p.behaviour, p.face_point, p.vel = ENGAGED, np.zeros(2), np.zeros(2)
@@ -406,17 +416,19 @@ class Crowd:
 
     @staticmethod
     def _turn(p: Person, target: float, max_step: float) -> None:
-        p.heading = wrap(p.heading + float(np.clip(wrap(target - p.heading), -max_step, max_step)))
+        # min/max, not np.clip: the same value, without numpy's per-call overhead on a Python float (the
+        # crowd's motion is the sim's hot loop; FACTS.md-style profile in the commit message)
+        p.heading = wrap(p.heading + min(max(wrap(target - p.heading), -max_step), max_step))
 
     def _pose(self, p: Person, dt: float) -> None:
         """Arm and leg angles that show the person's state; eased toward their target each frame."""
         t = self.time
-        target = np.array([0.05, 0.08, 0.15, 0.05, 0.08, 0.15, 0.0, 0.0])
+        target = _REST_POSE.copy()
         if p.behaviour in WALKING:
             s = math.sin(p.phase)
-            target[[0, 3]] = 0.35 * s, -0.35 * s
-            target[[6, 7]] = -0.45 * s, 0.45 * s
-            target[[2, 5]] = 0.3
+            target[0], target[3] = 0.35 * s, -0.35 * s
+            target[6], target[7] = -0.45 * s, 0.45 * s
+            target[2] = target[5] = 0.3
         elif p.behaviour == PHOTO:
             target[:6] = (1.1, -0.6, 1.6, 1.1, -0.6, 1.6)
         elif p.behaviour == GROUP:
@@ -433,7 +445,9 @@ class Crowd:
         if p.wave_back > 0:
             p.wave_back -= 1
             target[3:6] = (0.2, 2.6, 0.4 + 0.5 * math.sin(10.0 * t))
-        p.joints += np.clip(target - p.joints, -4.0 * dt * 2.5, 4.0 * dt * 2.5)
+        step = 4.0 * dt * 2.5
+        move = target - p.joints
+        p.joints += np.minimum(np.maximum(move, -step, out=move), step, out=move)  # np.clip, minus its overhead
 
 
 class PeopleIndex:
