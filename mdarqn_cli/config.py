@@ -48,6 +48,10 @@ class AgentConfig:
     fusion: Literal["sum", "softmax", "minmax"] = "sum"
     q_head_relu: bool = True
     loss_steps: Literal["all", "last"] = "all"
+    #: False: the paper's network. True: a named deviation (issue 11, README "Does the agent learn?"): each
+    #: trunk feature vector a_l is layer-normalised over its D = 256 channels before attention and the LSTM
+    #: see it (MDARQN only).
+    feature_norm: bool = False
 
 
 @dataclass
@@ -280,6 +284,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(0 <= cfg.learn.rms_decay < 1, f"learn.rms_decay: expected 0 <= decay < 1, got {cfg.learn.rms_decay}")
     need(cfg.learn.rms_eps > 0, f"learn.rms_eps: expected > 0, got {cfg.learn.rms_eps}")
     need(cfg.learn.grad_clip > 0, f"learn.grad_clip: expected > 0, got {cfg.learn.grad_clip}")
+    need(not cfg.agent.feature_norm or cfg.agent.model == "mdarqn",
+         "agent.feature_norm: only for model mdarqn (the MDQN stream has no per-location feature vectors)")
     need(cfg.learn.target_sync_every >= 0,
          f"learn.target_sync_every: expected >= 0 (0: once a day), got {cfg.learn.target_sync_every}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):

@@ -110,13 +110,19 @@ class MDARQNStream(nn.Module):
     attention=False is the `--no-attention` ablation: beta fixed to 1/49 (z_t is the mean of the a_l), the
     same trunk and LSTM, and no attention parameters at all. q_head_relu: the paper puts a ReLU between
     h_t and the Linear(256, 4); the authors' code omits it.
+
+    feature_norm (a named deviation, `agent.feature_norm`; not in the paper): every a_l is layer-normalised
+    over its D channels, a_l <- gamma * (a_l - mean) / sqrt(var + 1e-5) + beta, before eq. 6 weighs it. At
+    PyTorch's default initialisation the trunk's output is about 1e-2 in size (issue 11), so the LSTM's gates
+    hardly depend on z_t; normalised, z_t is O(1) from the first update.
     """
 
-    def __init__(self, attention: bool = True, q_head_relu: bool = True) -> None:
+    def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False) -> None:
         super().__init__()
         self.use_attention = attention
         self.q_head_relu = q_head_relu
         self.trunk = conv_trunk()
+        self.feature_norm = nn.LayerNorm(FEATURES) if feature_norm else None
         self.attention = SoftAttention() if attention else None
         self.lstm = LSTM()
         self.q_head = nn.Linear(HIDDEN, N_ACTIONS)
@@ -134,6 +140,8 @@ class MDARQNStream(nn.Module):
         frames = x.reshape(b * t, 1, CROP, CROP).contiguous(memory_format=torch.channels_last)
         feat = self.trunk(frames)  # [B*8, D, 7, 7]
         a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
+        if self.feature_norm is not None:
+            a = self.feature_norm(a).to(feat.dtype)
         wa = self.attention.project(a) if self.attention is not None else None
         h = a.new_zeros(b, HIDDEN, dtype=torch.float32)
         c = a.new_zeros(b, HIDDEN, dtype=torch.float32)
@@ -188,10 +196,13 @@ class MDQNStream(nn.Module):
         return StreamOutput(q=q.float().unsqueeze(1), attention=None)
 
 
-def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True) -> nn.Module:
+def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
+                feature_norm: bool = False) -> nn.Module:
     """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn"."""
     if model == "mdarqn":
-        return MDARQNStream(attention=attention, q_head_relu=q_head_relu)
+        return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm)
     if model == "mdqn":
+        if feature_norm:
+            raise ValueError("feature_norm is for the MDARQN stream only")
         return MDQNStream()
     raise ValueError(f"unknown model {model!r} (expected 'mdarqn' or 'mdqn')")

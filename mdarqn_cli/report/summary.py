@@ -48,6 +48,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append("augmentation without the mirror")
     if run.get("learn.target_sync_every", 0):
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
+    if run.get("agent.feature_norm", False):
+        out.append("trunk features layer-normalised")
     return out
 
 

@@ -18,7 +18,10 @@ AGENT_STATE = "state.safetensors"
 
 def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
     """The config an agent's weights depend on."""
-    return {"agent": asdict(cfg.agent), "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
+    agent = asdict(cfg.agent)
+    if not agent["feature_norm"]:  # the paper's network: fingerprints from before the key existed still hold
+        del agent["feature_norm"]
+    return {"agent": agent, "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
             "precision": resolved_precision(cfg), "device": cfg.device}
 
 
@@ -49,7 +52,8 @@ def build_agent(cfg: CampaignConfig):
                            lr=cfg.learn.lr, gamma=cfg.learn.gamma, device=cfg.device,
                            precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"),
                            rms_decay=cfg.learn.rms_decay, rms_eps=cfg.learn.rms_eps,
-                           grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer)
+                           grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer,
+                           feature_norm=cfg.agent.feature_norm)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):
