@@ -13,8 +13,12 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -e '.[dev,ray]'
+	# pip byte-compiles what it installs on one core; compileall does it on all of them, and it must happen
+	# here, as these machines set PYTHONDONTWRITEBYTECODE (torch alone: 41 s -> 13 + 16 s on 2 cores).
+	# A few files of some packages do not compile (tests written for other Pythons), hence the leading '-'.
+	$(BIN)/pip install --quiet --no-compile torch==2.13.0
+	$(BIN)/pip install --quiet --no-compile -e '.[dev,ray]'
+	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
 	touch $(STAMP)
 
 test: setup
