@@ -15,10 +15,10 @@ $(STAMP): pyproject.toml Makefile
 	$(BIN)/pip install --quiet --upgrade pip
 	# pip byte-compiles what it installs on one core; compileall does it on all of them, and it must happen
 	# here, as these machines set PYTHONDONTWRITEBYTECODE (torch alone: 41 s -> 13 + 16 s on 2 cores).
-	# A few files of some packages do not compile (tests written for other Pythons), hence the leading '-'.
+	# A few files of some packages do not compile (tests written for other Pythons): their errors are not ours.
 	$(BIN)/pip install --quiet --no-compile torch==2.13.0
 	$(BIN)/pip install --quiet --no-compile -e '.[dev,ray]'
-	-$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null || true
 	touch $(STAMP)
 
 test: setup
