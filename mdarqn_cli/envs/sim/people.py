@@ -417,7 +417,7 @@ class Crowd:
     @staticmethod
     def _turn(p: Person, target: float, max_step: float) -> None:
         # min/max, not np.clip: the same value, without numpy's per-call overhead on a Python float (the
-        # crowd's motion is the sim's hot loop; FACTS.md-style profile in the commit message)
+        # crowd's motion is the sim's hot loop; README "Speed" has the profile)
         p.heading = wrap(p.heading + min(max(wrap(target - p.heading), -max_step), max_step))
 
     def _pose(self, p: Person, dt: float) -> None:
