@@ -106,6 +106,9 @@ def probe(
     shift: int = typer.Option(0, "--shift", metavar="PX",
                               help="Move each training sample by a random offset of up to PX pixels (0-40; edges "
                                    "replicated), the shift the campaign's random crops give. 0: centre crops only."),
+    target: str = typer.Option("best", "--target", metavar="best|acceptable",
+                               help="What the streams learn: the oracle's best action (cross-entropy, the issue's "
+                                    "probe), or any acceptable one (-log P(acceptable), what accuracy scores)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:
@@ -113,13 +116,16 @@ def probe(
     on the oracle's best action and scores them on held-out seeds beside the best constant action. The check
     to run before a 14-day campaign (targets: accuracy >= 0.85, TPR >= 0.8, FPR <= 0.05)."""
     from mdarqn_cli.errors import UserError
+    from mdarqn_cli.evaluation.probe import TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
 
+    if target not in TARGETS:
+        raise UserError(f"--target must be one of {', '.join(TARGETS)} (got {target!r})")
     if steps < 32 or test_steps < 1 or epochs < 1:
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
-    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift,
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
@@ -133,7 +139,8 @@ def probe(
                    f"best constant {_v(report['best_constant_accuracy'])}\n"
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
-                   f"{report['updates_per_stream']} updates per stream ({report['precision']}), "
+                   f"{report['updates_per_stream']} updates per stream ({report['precision']}, trained on the "
+                   f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}), "
                    f"{report['seconds']:.0f} s")
 
 

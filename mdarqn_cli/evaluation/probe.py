@@ -8,6 +8,16 @@ action is chosen from step 8), Adam, the centre crop the agent acts on. The stre
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
 best constant action on the same steps. Nothing here touches a campaign.
 
+`target` (`--target`, default "best", the issue's definition) chooses what the streams are trained to
+predict. "acceptable" (a measured deviation of the probe, not of any campaign) trains on the whole
+acceptable set instead: the loss is -log P(the choice is acceptable) = -log sum_{a in A(s)} softmax(q)_a
+(`acceptable_nll`), which is what the probe's accuracy scores. On the best action alone, a stream is also
+taught distinctions that the scoring does not ask for, and that one modality shows far less than the other:
+where someone stands near, facing the robot (best wave) or facing away (best wait), "look" is acceptable for
+both, but cross-entropy on the best action never names it. A person facing the robot and the same person facing
+away differ in 18 % of the grey crop's pixels at 1.2 m (the face or the hair) and in 8 % of the depth crop's (where
+the arms hang: the torso is a symmetric box). Measured on a validation split (README, "The simulated world").
+
 `shift` (`--shift PX`, default 0) moves each training sample's 8-frame stack by a random offset of up to PX
 pixels, as the campaign's random crops do (paper V-E), without their mirror. Measured on a validation split
 (README, "The simulated world"), a 10-pixel shift helps most the offered-hand cue.
@@ -140,10 +150,32 @@ def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
     return torch.stack([translate(x[i], int(dy), int(dx)) for i, (dy, dx) in enumerate(offsets)])
 
 
+#: What `env probe --target` may train the streams on (the module docstring).
+TARGETS = ("best", "acceptable")
+
+
+def acceptable_mask(acceptable: list[list[int]]) -> np.ndarray:
+    """[N, 4] bool: True where the action is in the step's acceptable set."""
+    mask = np.zeros((len(acceptable), N_ACTIONS), bool)
+    for i, a in enumerate(acceptable):
+        mask[i, a] = True
+    return mask
+
+
+def acceptable_nll(logits: Any, mask: Any) -> Any:
+    """Mean of -log sum_{a in A} softmax(logits)_a = logsumexp(logits) - logsumexp(logits over A), the negative
+    log-probability that the softmax's choice is acceptable. With one acceptable action it is cross-entropy."""
+    import torch
+
+    return (torch.logsumexp(logits, -1) - torch.logsumexp(logits.masked_fill(~mask, float("-inf")), -1)).mean()
+
+
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
-                 precision: str, shift: int = 0, advance: Callable[[int], None] | None = None) -> Any:
-    """One MDARQN stream trained on the oracle's best action (cross-entropy on step 8's Q as logits); with
-    `shift`, each training sample is moved by a random offset of up to that many pixels (`random_shift`)."""
+                 precision: str, shift: int = 0, target: str = "best",
+                 advance: Callable[[int], None] | None = None) -> Any:
+    """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
+    action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
+    is moved by a random offset of up to that many pixels (`random_shift`)."""
     import torch
 
     from mdarqn_cli.agent.networks import MDARQNStream
@@ -153,15 +185,21 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     n = len(data.best)
     labels = torch.from_numpy(data.best)
+    mask = torch.from_numpy(acceptable_mask(data.acceptable))
     for _ in range(epochs):
         order = rng.permutation(n)
         for start in range(0, n - batch + 1, batch):
             idx = np.sort(order[start:start + batch])
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 logits = net(random_shift(inputs(data.frames[modality], modality, idx), shift, shifts)).q[:, -1].float()
-            loss = torch.nn.functional.cross_entropy(logits, labels[idx])
+            if target == "acceptable":
+                loss = acceptable_nll(logits, mask[idx])
+            else:
+                loss = torch.nn.functional.cross_entropy(logits, labels[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -203,7 +241,7 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
-          shift: int = 0, sim: dict | None = None, workers: int = 2,
+          shift: int = 0, target: str = "best", sim: dict | None = None, workers: int = 2,
           progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
@@ -211,6 +249,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
 
     if train_steps < batch or test_steps < 1:
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -227,7 +267,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     with bar("probe: train", total=updates * len(streams)) as b:
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
-                               precision=precision, shift=shift, advance=b.advance)
+                               precision=precision, shift=shift, target=target,
+                               advance=b.advance)
             probs[m] = predict(net, test, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
@@ -237,7 +278,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "shift_px": shift, "seconds": round(time.monotonic() - t0, 1),
+        "precision": precision, "shift_px": shift, "target": target,
+        "seconds": round(time.monotonic() - t0, 1),
     })
     return report
 
