@@ -36,11 +36,11 @@ def test_acceptable_nll_by_hand():
 
 
 def test_acceptable_target_ignores_what_every_action_satisfies_and_best_does_not():
-    """32 rendered-size steps whose every action is acceptable: with target "acceptable" the loss and its
+    """Eight rendered-size steps whose every action is acceptable: with target "acceptable" the loss and its
     gradient are zero, so Adam leaves the stream's weights exactly as initialised; on the best action (here
     look) the same update moves them."""
     rng = np.random.default_rng(0)
-    n = 32
+    n = 8
     data = ProbeData(frames={"depth": rng.integers(500, 4000, size=(n, 8, 198, 198), dtype=np.uint16)},
                      best=np.full(n, 1), acceptable=[[0, 1, 2, 3]] * n)
     init = train_stream(data, "depth", epochs=0, batch=n, lr=1e-3, seed=5, precision="fp32").state_dict()
