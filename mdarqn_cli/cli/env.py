@@ -113,8 +113,9 @@ def probe(
     quiet: bool = QuietOption,
 ) -> None:
     """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
-    on the oracle's best action and scores them on held-out seeds beside the best constant action. The check
-    to run before a 14-day campaign (targets: accuracy >= 0.85, TPR >= 0.8, FPR <= 0.05)."""
+    on the oracle's best action (with --target acceptable, on any acceptable one) and scores them on held-out
+    seeds beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >=
+    0.85, TPR >= 0.8, FPR <= 0.05)."""
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
