@@ -86,6 +86,10 @@ class SimConfig:
     photo_then_engage: float = 0.6
     #: Engagement lost by everyone who sees the robot wave when nobody it faces can answer.
     misplaced_annoyance: float = 0.1
+    #: Decisions for which whoever sees a look or a wave where the volunteers' label is "wait" is put off: a
+    #: passer-by among them does not come over on their own (issue 10 item 3: it makes waiting pay where only
+    #: waiting is right; 8 was too short to show, 20-30 gave the same gains, README). 0: no put-off.
+    put_off_steps: int = 20
 
     # -- what the volunteers judge from the frames (task.py, cues.py) ------------------------------------------
     #: People farther than this are not judged (the depth sensor's range).
@@ -145,6 +149,8 @@ class SimConfig:
             raise UserError("sim.hs_p_other must not exceed sim.hs_p_ready")
         if not 0 < self.hs_reach_max_m <= self.engage_range_m <= self.judge_range_m:
             raise UserError("sim: need 0 < hs_reach_max_m <= engage_range_m <= judge_range_m")
+        if not isinstance(self.put_off_steps, int) or self.put_off_steps < 0:
+            raise UserError(f"sim.put_off_steps: {self.put_off_steps!r} must be a whole number >= 0")
         lo, hi = self.ready_patience_steps
         if not 1 <= lo < hi:
             raise UserError("sim.ready_patience_steps: need 1 <= low < high")

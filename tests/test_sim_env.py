@@ -269,7 +269,7 @@ def _person(crowd, slot: int, behaviour: str, pos, heading: float, engagement: f
 
 
 def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
-    from mdarqn_cli.constants import WAVE
+    from mdarqn_cli.constants import LOOK, WAIT, WAVE
     from mdarqn_cli.envs.sim.people import LEAVING, PHOTO, Crowd
     from mdarqn_cli.envs.sim.scene import draw_layout
 
@@ -283,25 +283,73 @@ def test_people_react_to_waves_photos_and_handshakes_as_the_issue_says():
     away = _person(crowd, 1, ENGAGED, (2.0, 0.3), 0.0, 0.1)  # facing away: does not see the robot
     aside = _person(crowd, 2, ENGAGED, (0.5, 2.0), math.atan2(-2.0, -0.5), 0.1)  # sees it, not faced by it
     photo = _person(crowd, 3, PHOTO, (3.0, -0.5), math.atan2(0.5, -3.0), 0.3)
-    crowd.react(WAVE, 0.0, None, False, rng)
+    crowd.react(WAVE, 0.0, None, False, rng, acceptable=(LOOK, WAVE))  # rule 3: a wave is welcome
     # proximity at 2 m: 1.2 - 2/5 = 0.8
     assert facing.engagement == pytest.approx(0.1 + cfg.wave_gain * 0.8)
     assert away.engagement == pytest.approx(0.1)
     assert aside.engagement == pytest.approx(0.1)  # gestures reach whom the robot faces
     assert photo.behaviour == LEAVING and photo.engagement == 0.0 and photo.interrupted
+    assert facing.put_off == aside.put_off == 0
 
     # A wave that nobody faced can answer puts off whoever sees it.
     facing.behaviour = LEAVING
-    crowd.react(WAVE, 0.0, None, False, rng)
+    crowd.react(WAVE, 0.0, None, False, rng, acceptable=(WAIT,))
     assert aside.engagement == pytest.approx(0.1 - cfg.misplaced_annoyance)
+    # ... and, the label being wait, none of those who see it comes over on their own for put_off_steps.
+    assert aside.put_off == cfg.put_off_steps and away.put_off == 0
 
     # An accepted handshake: the person shakes, then walks away and does not offer a hand again.
     near = _person(crowd, 4, ENGAGED, (1.1, 0.0), math.pi, 0.9)
     near.ready = True
-    crowd.react(HANDSHAKE, 0.0, near, True, rng)
+    crowd.react(HANDSHAKE, 0.0, near, True, rng, acceptable=(HANDSHAKE,))
     assert near.shook and near.shaking and not near.ready
     crowd.end_step(rng)
     assert near.behaviour == LEAVING and near.readiness() == 0.0
+
+
+def test_a_look_where_the_label_is_wait_keeps_passers_by_from_coming_over_for_put_off_steps():
+    """Issue 10 item 3: where the label is "wait", a gesture must cost future success. A look or a wave the
+    label does not accept, where no hand is held out, puts off whoever sees it for `put_off_steps` decisions:
+    a passer-by among them does not come over on their own (else 4 % a decision), and is free to again after
+    that. The look itself costs no engagement; a look the label accepts, or any gesture where the label is a
+    handshake, puts off nobody; whoever does not see the robot is not put off."""
+    from mdarqn_cli.constants import LOOK, WAIT, WAVE
+    from mdarqn_cli.envs.sim.people import APPROACHING, PASSING, Crowd
+    from mdarqn_cli.envs.sim.scene import draw_layout
+
+    rng = np.random.default_rng(0)
+    crowd = Crowd(SimConfig(put_off_steps=300, arrival_rate=0.0))
+    crowd.reset(draw_layout("cafeteria", rng), rng)
+    for p in crowd.people:
+        p.active = False
+    walker = _person(crowd, 0, PASSING, (3.0, 1.5), math.atan2(-1.5, -3.0), 0.0)  # sees the robot, not faced
+    blind = _person(crowd, 1, PASSING, (3.0, -1.5), 0.0, 0.0)  # walking away from the robot: does not see it
+    for p in (walker, blind):
+        p.goal = np.array([-5.0, 5.0])  # far: they do not arrive and vanish
+    crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT, LOOK))  # a conversation: a look is accepted
+    crowd.react(WAVE, 0.0, None, False, rng, acceptable=(HANDSHAKE,))  # a hand held out: wrong, not put-off
+    assert walker.put_off == 0
+    crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT,))  # nobody to engage: misplaced
+    assert walker.put_off == 300 and blind.put_off == 0 and walker.engagement == 0.0
+    for left in range(299, 0, -1):
+        walker.age = 0
+        crowd.end_step(rng)
+        assert walker.behaviour == PASSING and walker.put_off == left
+    # Put-off over: 4 % a decision again, so within 300 decisions they turn to approach (1 - 0.96^300 ~ 1).
+    for _ in range(300):
+        walker.age = 0
+        crowd.end_step(rng)
+        if walker.behaviour == APPROACHING:
+            break
+    assert walker.behaviour == APPROACHING
+
+
+def test_put_off_steps_is_validated():
+    from mdarqn_cli.errors import UserError
+
+    for bad in (-1, 1.5):
+        with pytest.raises(UserError, match="put_off_steps"):
+            SimConfig(put_off_steps=bad)
 
 
 def test_a_seeded_scene_does_not_remember_the_scenes_before_it():

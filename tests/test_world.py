@@ -180,6 +180,10 @@ def test_labels_are_neither_rare_nor_trivial_and_rewards_prefer_them(walk):
     bound = 30 * (1 + 0.1)
     assert all(abs(g) <= bound for g in gains.wait_over_wave + gains.wait_over_look)
     assert c["wait_gain_over_wave_se"] > 0.0
+    # The wait-only states (nobody to engage) are a subset of the wait-best ones, branched the same way.
+    wait_only = sum(list(i["oracle"]["acceptable"]) == [WAIT] for i in infos)
+    assert 0 < c["wait_only_states"] <= c["wait_states"] and c["wait_only_states"] <= wait_only
+    assert set(gains.wait_only_over_look) <= set(gains.wait_over_look)
 
 
 def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():

@@ -32,20 +32,34 @@ def calibrate(
     seed: int = typer.Option(0, "--seed", metavar="SEED", help="Which set of held-out world seeds."),
     ceiling_steps: int = typer.Option(400, "--ceiling-steps", metavar="N",
                                       help="Rendered decisions for the ceiling observer (0: skip it)."),
+    config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
+                                      help="Calibrate the world of this campaign config (file or built-in name) "
+                                           "and use its reward.failure_penalty; default: the built-in world and "
+                                           "the paper's 0.1."),
+    overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                        help="Override a config key, e.g. a world variant: --set "
+                                             "env.sim.put_off_steps=8 (repeatable)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     quiet: bool = QuietOption,
 ) -> None:
     """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling, the
     margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
-    on held-out seeds (targets in brackets; issue 10)."""
+    on held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.config_sim import SimConfig
     from mdarqn_cli.envs.sim.calibrate import world_report
     from mdarqn_cli.errors import UserError
 
     if steps < 1 or ceiling_steps < 0:
         raise UserError(f"--steps must be at least 1 and --ceiling-steps at least 0 (got {steps}, {ceiling_steps})")
+    cfg = resolve(config, overrides=overrides)
+    if cfg.env.kind != "sim":
+        raise UserError(f"--config: {config} records no simulated world (env.kind is {cfg.env.kind!r})")
+    world, penalty = SimConfig.from_dict(cfg.env.sim), cfg.reward.failure_penalty
     t0 = time.monotonic()
     with RichProgress(quiet or as_json)("calibrate", total=5) as bar:
-        report = world_report(steps, seed=seed, ceiling_steps=ceiling_steps, progress=lambda name: bar.advance(1))
+        report = world_report(steps, seed=seed, config=world, ceiling_steps=ceiling_steps,
+                              failure_penalty=penalty, progress=lambda name: bar.advance(1))
     report["seconds"] = round(time.monotonic() - t0, 1)
     if as_json or quiet:
         emit(report, quiet) if quiet else typer.echo(json.dumps(report, indent=2))
@@ -90,7 +104,12 @@ def calibration_table(r: dict) -> str:
               f"    over waving   {_v(con.get('wait_gain_over_wave'))} +- {_v(con.get('wait_gain_over_wave_se'))}"
               "   [> 0, else a gesture is free]",
               f"    over looking  {_v(con.get('wait_gain_over_look'))} +- {_v(con.get('wait_gain_over_look_se'))}"
-              "   [> 0, else a gesture is free]",
+              "   [look is acceptable in a photo or a conversation]",
+              f"  where only waiting is right ({con.get('wait_only_states', 0)} states), its return gain",
+              f"    over waving   {_v(con.get('wait_only_gain_over_wave'))} "
+              f"+- {_v(con.get('wait_only_gain_over_wave_se'))}   [> 0, else a gesture is free]",
+              f"    over looking  {_v(con.get('wait_only_gain_over_look'))} "
+              f"+- {_v(con.get('wait_only_gain_over_look_se'))}   [> 0, else a gesture is free]",
               f"{r.get('seconds', 0):.0f} s"]
     return "\n".join(lines)
 

@@ -210,13 +210,17 @@ class ReturnGains:
     - at every `every`-th look/wave state, the `horizon`-step return of the labelled action minus that of
       waiting (`gains`);
     - at every `wait_every`-th state whose best action is waiting, the return of waiting minus that of waving
-      (`wait_over_wave`) and minus that of looking (`wait_over_look`)."""
+      (`wait_over_wave`) and minus that of looking (`wait_over_look`); in those whose label is wait alone
+      (nobody to engage: look is not acceptable either), the same two differences again (`wait_only_over_wave`,
+      `wait_only_over_look`): there both must be above 0, else a gesture is free where only waiting is right."""
 
     def __init__(self, horizon: int = 30, every: int = 3, wait_every: int = 3) -> None:
         self.horizon, self.every, self.wait_every = horizon, every, wait_every
         self.gains: list[float] = []
         self.wait_over_wave: list[float] = []
         self.wait_over_look: list[float] = []
+        self.wait_only_over_wave: list[float] = []
+        self.wait_only_over_look: list[float] = []
         self._seen = {LOOK: 0, WAIT: 0}
 
     def _returns(self, env, actions: tuple[int, ...]) -> list[float]:  # noqa: ANN001 (SocialInteractionEnv)
@@ -242,6 +246,9 @@ class ReturnGains:
             waited, waved, looked = self._returns(env, (WAIT, WAVE, LOOK))
             self.wait_over_wave.append(waited - waved)
             self.wait_over_look.append(waited - looked)
+            if list(info["oracle"]["acceptable"]) == [WAIT]:
+                self.wait_only_over_wave.append(waited - waved)
+                self.wait_only_over_look.append(waited - looked)
 
 
 def _se(v: list[float]) -> float | None:
@@ -252,7 +259,7 @@ def _se(v: list[float]) -> float | None:
 def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
     """Do the rewards prefer the labels? The handshake reward where labelled and where not, the mean return
     gain of the labelled action over waiting in look/wave states, and of waiting over waving and over
-    looking in states whose best action is waiting."""
+    looking in states whose best action is waiting, and in those whose only acceptable action is waiting."""
     hs = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE in i["oracle"]["acceptable"]]
     other = [i["rewards"][HANDSHAKE] for i in infos if HANDSHAKE not in i["oracle"]["acceptable"]]
     mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
@@ -262,6 +269,11 @@ def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
             "wait_gain_over_wave": mean(gains.wait_over_wave), "wait_gain_over_wave_se": _se(gains.wait_over_wave),
             "wait_gain_over_look": mean(gains.wait_over_look), "wait_gain_over_look_se": _se(gains.wait_over_look),
             "wait_states": len(gains.wait_over_wave),
+            "wait_only_gain_over_wave": mean(gains.wait_only_over_wave),
+            "wait_only_gain_over_wave_se": _se(gains.wait_only_over_wave),
+            "wait_only_gain_over_look": mean(gains.wait_only_over_look),
+            "wait_only_gain_over_look_se": _se(gains.wait_only_over_look),
+            "wait_only_states": len(gains.wait_only_over_wave),
             "horizon": gains.horizon}
 
 

@@ -126,7 +126,7 @@ class SocialInteractionEnv(gym.Env):
         reward = d["rewards"][action]
         success = action == HANDSHAKE and reward > 0
         self.robot.apply_steering()
-        self.crowd.react(action, d["yaw"], d["target"], success, self._step_rng(1))
+        self.crowd.react(action, d["yaw"], d["target"], success, self._step_rng(1), d["acceptable"])
         obs = self._play(action)
         self._steps += 1
         self.crowd.end_step(self._step_rng(0))
@@ -220,11 +220,13 @@ class SocialInteractionEnv(gym.Env):
         u = float(self._step_rng(2).random())
         rewards = task.rewards(p, u, self.failure_penalty)
         target = None if target_cue is None else self.crowd.people[target_cue.slot]
-        self._decision = {"yaw": self.robot.yaw, "target": target, "rewards": rewards}
+        oracle = task.oracle(self._cues, cfg)
+        self._decision = {"yaw": self.robot.yaw, "target": target, "rewards": rewards,
+                          "acceptable": tuple(oracle["acceptable"])}
         sound = self.crowd.sound
         rule, about = task.judge(self._cues, cfg)
         return {
-            "oracle": task.oracle(self._cues, cfg),
+            "oracle": oracle,
             "rule": rule,
             "rule_slot": None if about is None else about.slot,
             "cues": [asdict(c) for c in self._cues],

@@ -11,6 +11,7 @@ out when ready to shake hands, arms up to the face for a photo, a wave back, ges
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -65,6 +66,8 @@ class Person:
     ready: bool = False
     #: A photo was interrupted: they leave annoyed instead of turning to the robot afterwards.
     interrupted: bool = False
+    #: Decisions left during which a misplaced gesture they saw keeps them from coming over on their own.
+    put_off: int = 0
     #: Shirt, trousers, skin, hair shades; `dressed` is False until the model shows this person's looks.
     shades: np.ndarray = field(default_factory=lambda: np.full(4, 0.5))
     dressed: bool = False
@@ -165,7 +168,7 @@ class Crowd:
     def _new_person(self, p: Person, rng: np.random.Generator) -> None:
         cfg = self.cfg
         p.active, p.shook, p.wave_back, p.shaking, p.age, p.timer = True, False, 0, False, 0, 0
-        p.ready, p.interrupted = False, False
+        p.ready, p.interrupted, p.put_off = False, False, 0
         p.dressed = False
         p.joints = np.zeros(len(JOINTS))
         p.speed = float(rng.uniform(*cfg.walk_speed))
@@ -255,24 +258,32 @@ class Crowd:
 
     # -- the robot's actions ------------------------------------------------------------------------------
     def react(self, action: int, yaw: float, target: Person | None, success: bool,
-              rng: np.random.Generator) -> None:
+              rng: np.random.Generator, acceptable: Collection[int]) -> None:
         """People react at the start of a step to the action the robot now plays (issue 10):
 
         - a look or a wave reaches those who see the robot and whom it faces; their engagement rises, a
           passer-by may turn to approach, an engaged person standing too far steps in;
         - a wave or an offered hand spoils the picture of a photographer it faces: they leave annoyed;
         - a wave that nobody it faces can answer (no one receptive in view) puts off everyone who sees it;
+        - a look or a wave where the volunteers' label is "wait" (a photo, a conversation, nobody to engage: the
+          decision's `acceptable` set holds neither it nor a handshake) puts off everyone who sees it: for
+          `put_off_steps` decisions a passer-by among them does not come over on their own (a look or a wave
+          aimed at them still can draw them in). This is what makes waiting pay where the label is wait
+          (issue 10 item 3; `env calibrate`'s wait-only gains);
         - a handshake: the target who accepts it shakes, then walks away; one who refuses is put off.
         """
         cfg = self.cfg
         faced = [p for p in self.active() if self.faced_by_robot(p, yaw)]
         receptive = [p for p in faced if self.sees_robot(p) and p.behaviour not in (LEAVING, PHOTO) and not p.shook]
+        misplaced = action in (LOOK, WAVE) and action not in acceptable and HANDSHAKE not in acceptable
         for p in self.active():
             seen, facing_it = self.sees_robot(p), p in faced
             if p.behaviour == PHOTO and seen and facing_it and action in (WAVE, HANDSHAKE):
                 p.engagement, p.interrupted = 0.0, True
                 self._leave(p, rng)
                 continue
+            if misplaced and seen:
+                p.put_off = cfg.put_off_steps
             if action == WAVE and seen and not receptive:
                 p.engagement = max(0.0, p.engagement - cfg.misplaced_annoyance)
                 continue
@@ -303,10 +314,11 @@ class Crowd:
         for p in self.active():
             p.engagement *= cfg.engagement_decay
             p.shaking = False
+            p.put_off = max(0, p.put_off - 1)
             p.age += 1
             p.timer -= 1
             b = p.behaviour
-            if b == PASSING and self.sees_robot(p) and not p.shook and rng.random() < 0.04:
+            if b == PASSING and self.sees_robot(p) and not p.shook and not p.put_off and rng.random() < 0.04:
                 p.engagement = max(p.engagement, float(rng.uniform(0.4, 0.6)))
                 self._approach(p, rng)
             elif b == ENGAGED:
