@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -55,6 +59,28 @@ def test_calibrate_command_prints_json_for_the_three_policies():
     assert all(0.0 <= data["margin"][k]["accuracy"] <= 1.0 for k in ("small", "medium"))
     table = calibration_table(data)  # what the command prints without --json
     assert "margin (the rules on misread cues, 40 steps)" in table and max(map(len, table.splitlines())) <= 80
+
+
+def test_calibrate_set_calibrates_a_world_variant_with_its_penalty_and_refuses_bad_keys():
+    """--set reaches the world (env.sim) and the reward: an empty place (max_people 0) has only wait-only
+    labels, and every offered hand fails at exactly -failure_penalty."""
+    from mdarqn_cli.cli.main import app
+
+    args = ["env", "calibrate", "--steps", "40", "--json", "--ceiling-steps", "0",
+            "--set", "env.sim.max_people=0", "--set", "reward.failure_penalty=1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert data["labels"]["wait_only"] == 1.0 and data["labels"]["handshake_acceptable"] == 0.0
+    assert data["always_handshake"]["successes"] == 0
+    assert data["consistency"]["handshake_reward_otherwise"] == -1.0
+    # As a user runs it (the entry point maps a user mistake to one line and exit code 2).
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    bad = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "calibrate", "--steps", "4", "--set",
+                          "env.sim.no_such_key=1"], capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and "no_such_key" in bad.stderr and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
 
 
 def _info(cues: list[dict], acceptable: list[int]) -> dict:

@@ -104,7 +104,7 @@ def calibration_table(r: dict) -> str:
               f"    over waving   {_v(con.get('wait_gain_over_wave'))} +- {_v(con.get('wait_gain_over_wave_se'))}"
               "   [> 0, else a gesture is free]",
               f"    over looking  {_v(con.get('wait_gain_over_look'))} +- {_v(con.get('wait_gain_over_look_se'))}"
-              "   [look is acceptable in a photo or a conversation]",
+              "   [a look is acceptable there]",
               f"  where only waiting is right ({con.get('wait_only_states', 0)} states), its return gain",
               f"    over waving   {_v(con.get('wait_only_gain_over_wave'))} "
               f"+- {_v(con.get('wait_only_gain_over_wave_se'))}   [> 0, else a gesture is free]",
