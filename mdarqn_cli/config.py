@@ -52,6 +52,9 @@ class AgentConfig:
     #: trunk feature vector a_l is layer-normalised over its D = 256 channels before attention and the LSTM
     #: see it (MDARQN only).
     feature_norm: bool = False
+    #: False: the paper's input, frames scaled to [0, 1]. True: a named deviation (README "Does the agent
+    #: learn?"): each stream's input standardised by fixed per-modality constants (`networks.INPUT_STATS`).
+    input_norm: bool = False
 
 
 @dataclass

@@ -70,9 +70,9 @@ def test_env_calibrate_and_probe_quiet_print_json_lines(tmp_path):
     (cal,) = json_lines(mdarqn("env", "calibrate", "--steps", "4", "--ceiling-steps", "0", "--quiet", cwd=tmp_path))
     assert {"cyclic", "oracle", "always_handshake", "labels"} <= set(cal)
     (probe,) = json_lines(mdarqn("env", "probe", "--steps", "32", "--test-steps", "2", "--epochs", "1", "--shift", "3",
-                                 "--target", "acceptable", "--quiet", cwd=tmp_path))
+                                 "--target", "acceptable", "--input-norm", "--quiet", cwd=tmp_path))
     assert 0.0 <= probe["accuracy"] <= 1.0 and probe["train_steps"] >= 32 and probe["shift_px"] == 3
-    assert probe["target"] == "acceptable"
+    assert probe["target"] == "acceptable" and probe["input_norm"] is True
 
 
 def test_status_tables_fit_80_columns(swept):

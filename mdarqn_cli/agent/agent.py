@@ -52,7 +52,7 @@ class DualStreamAgent:
                  q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
                  rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop",
-                 feature_norm: bool = False) -> None:
+                 feature_norm: bool = False, input_norm: bool = False) -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -66,6 +66,8 @@ class DualStreamAgent:
             self.config["optimizer"] = optimizer
         if feature_norm:  # likewise the paper's network
             self.config["feature_norm"] = True
+        if input_norm:
+            self.config["input_norm"] = True
         self.streams = streams
         self.model = model
         self.fusion = fusion
@@ -74,7 +76,8 @@ class DualStreamAgent:
         for stream in streams:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
-                net = make_stream(model, attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm)
+                net = make_stream(model, attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
+                                  input_norm=stream if input_norm else None)
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer)
@@ -181,6 +184,8 @@ class DualStreamAgent:
                 "attention": str(c["attention"]), "q_head_relu": str(c["q_head_relu"])}
         if c.get("feature_norm"):
             meta["feature_norm"] = "True"
+        if c.get("input_norm"):
+            meta["input_norm"] = "True"
         return meta
 
     def weights_path(self, path_prefix: str | Path, stream: str) -> Path:
@@ -216,7 +221,7 @@ class DualStreamAgent:
             except Exception as e:  # safetensors raises its own error types for corrupt headers
                 raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
             want = self._metadata(s, which)
-            for key in ("model", "attention", "q_head_relu", "stream", "feature_norm"):
+            for key in ("model", "attention", "q_head_relu", "stream", "feature_norm", "input_norm"):
                 if meta.get(key) != want.get(key):
                     raise ValueError(f"{path}: {key}={meta.get(key)!r}, this agent expects {want.get(key)!r}")
             try:

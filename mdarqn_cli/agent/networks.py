@@ -24,6 +24,11 @@ HIDDEN = 256
 #: A gate pre-activation beyond +-4 is saturated: sigmoid's slope there is below 0.018 (0.25 at 0), tanh's
 #: below 0.0014 (1 at 0), so almost no gradient passes and h_t hardly depends on z_t.
 SATURATED = 4.0
+#: `input_norm` (a named deviation, `agent.input_norm`; not in the paper): the mean and standard deviation of each
+#: modality's network input ([0, 1], `augment.scale_into`) over the simulated world's 8-frame crops (300 steps of
+#: the probe's training worlds, measured 2026-12-17). Grey varies 2.7x less than depth (0.14 against 0.39), so at
+#: PyTorch's default initialisation the grey trunk's first layer sees mostly the image's mean level.
+INPUT_STATS: dict[str, tuple[float, float]] = {"gray": (0.41, 0.14), "depth": (0.36, 0.39)}
 
 
 @dataclass
@@ -115,10 +120,16 @@ class MDARQNStream(nn.Module):
     over its D channels, a_l <- gamma * (a_l - mean) / sqrt(var + 1e-5) + beta, before eq. 6 weighs it. At
     PyTorch's default initialisation the trunk's output is about 1e-2 in size (issue 11), so the LSTM's gates
     hardly depend on z_t; normalised, z_t is O(1) from the first update.
+
+    input_norm (a named deviation, `agent.input_norm`; not in the paper): the modality whose fixed `INPUT_STATS`
+    standardise x before the trunk, x <- (x - mean) / std, or None (the paper's [0, 1] input). No parameter and
+    no state: the weights files keep their keys, and their metadata names the variant.
     """
 
-    def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False) -> None:
+    def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False,
+                 input_norm: str | None = None) -> None:
         super().__init__()
+        self.input_stats = _input_stats(input_norm)
         self.use_attention = attention
         self.q_head_relu = q_head_relu
         self.trunk = conv_trunk()
@@ -137,8 +148,8 @@ class MDARQNStream(nn.Module):
         b, t = x.shape[0], x.shape[1]
         if x.shape[1:] != (FRAMES, CROP, CROP):
             raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
-        frames = x.reshape(b * t, 1, CROP, CROP).contiguous(memory_format=torch.channels_last)
-        feat = self.trunk(frames)  # [B*8, D, 7, 7]
+        frames = standardise(x, self.input_stats).reshape(b * t, 1, CROP, CROP)
+        feat = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # [B*8, D, 7, 7]
         a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
         if self.feature_norm is not None:
             a = self.feature_norm(a).to(feat.dtype)
@@ -176,8 +187,9 @@ class MDQNStream(nn.Module):
     64@5x5 -> ReLU -> maxpool 2 (10 -> 5); Linear(64*5*5 = 1600, 256) -> ReLU -> Linear(256, 4).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, input_norm: str | None = None) -> None:
         super().__init__()
+        self.input_stats = _input_stats(input_norm)
         self.features = nn.Sequential(
             nn.Conv2d(FRAMES, 16, 9, stride=3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
             nn.Conv2d(16, 32, 5), nn.ReLU(), nn.MaxPool2d(2),
@@ -190,19 +202,37 @@ class MDQNStream(nn.Module):
         """x: [B, 8, 198, 198] in [0, 1] -> q [B, 1, 4] (one time step), attention None."""
         if x.shape[1:] != (FRAMES, CROP, CROP):
             raise ValueError(f"MDQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
-        feat = self.features(x.contiguous(memory_format=torch.channels_last))
+        feat = self.features(standardise(x, self.input_stats).contiguous(memory_format=torch.channels_last))
         # Flatten in (channel, row, column) order whatever the memory format, as Torch7's View did.
         q = self.head(feat.contiguous().flatten(1))
         return StreamOutput(q=q.float().unsqueeze(1), attention=None)
 
 
+def _input_stats(input_norm: str | None) -> tuple[float, float] | None:
+    if input_norm is None:
+        return None
+    if input_norm not in INPUT_STATS:
+        raise ValueError(f"input_norm must be a modality ({', '.join(INPUT_STATS)}) or None, got {input_norm!r}")
+    return INPUT_STATS[input_norm]
+
+
+def standardise(x: torch.Tensor, stats: tuple[float, float] | None) -> torch.Tensor:
+    """(x - mean) / std for `stats` = (mean, std), or x itself for None (`INPUT_STATS`)."""
+    if stats is None:
+        return x
+    mean, std = stats
+    return (x - mean) * (1.0 / std)
+
+
 def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
-                feature_norm: bool = False) -> nn.Module:
-    """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn"."""
+                feature_norm: bool = False, input_norm: str | None = None) -> nn.Module:
+    """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: the
+    stream's modality to standardise its input by `INPUT_STATS`, or None."""
     if model == "mdarqn":
-        return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm)
+        return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
+                            input_norm=input_norm)
     if model == "mdqn":
         if feature_norm:
             raise ValueError("feature_norm is for the MDARQN stream only")
-        return MDQNStream()
+        return MDQNStream(input_norm=input_norm)
     raise ValueError(f"unknown model {model!r} (expected 'mdarqn' or 'mdqn')")

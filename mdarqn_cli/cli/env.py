@@ -128,6 +128,10 @@ def probe(
     target: str = typer.Option("best", "--target", metavar="best|acceptable",
                                help="What the streams learn: the oracle's best action (cross-entropy, the issue's "
                                     "probe), or any acceptable one (-log P(acceptable), what accuracy scores)."),
+    input_norm: bool = typer.Option(False, "--input-norm",
+                                    help="Train the agent.input_norm variant: each stream's input standardised "
+                                         "by fixed per-modality constants (a named deviation; default: the "
+                                         "paper's [0, 1] input)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:
@@ -145,7 +149,7 @@ def probe(
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
-    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target,
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target, input_norm=input_norm,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
@@ -160,7 +164,8 @@ def probe(
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
                    f"{report['updates_per_stream']} updates per stream ({report['precision']}, trained on the "
-                   f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}), "
+                   f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
+                   f"{', inputs standardised' if report['input_norm'] else ''}), "
                    f"{report['seconds']:.0f} s")
 
 

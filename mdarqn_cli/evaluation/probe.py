@@ -21,6 +21,9 @@ the arms hang: the torso is a symmetric box). Measured on a validation split (RE
 `shift` (`--shift PX`, default 0) moves each training sample's 8-frame stack by a random offset of up to PX
 pixels, as the campaign's random crops do (paper V-E), without their mirror. Measured on a validation split
 (README, "The simulated world"), a 10-pixel shift helps most the offered-hand cue.
+
+`input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
+variant of the stream: its input standardised by fixed per-modality constants (`networks.INPUT_STATS`).
 """
 
 from __future__ import annotations
@@ -171,17 +174,18 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 
 
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
-                 precision: str, shift: int = 0, target: str = "best",
+                 precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
                  advance: Callable[[int], None] | None = None) -> Any:
     """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
-    is moved by a random offset of up to that many pixels (`random_shift`)."""
+    is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: the stream standardises
+    its input (`networks.INPUT_STATS`)."""
     import torch
 
     from mdarqn_cli.agent.networks import MDARQNStream
 
     torch.manual_seed(seed)
-    net = MDARQNStream()
+    net = MDARQNStream(input_norm=modality if input_norm else None)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
@@ -241,7 +245,7 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
-          shift: int = 0, target: str = "best", sim: dict | None = None, workers: int = 2,
+          shift: int = 0, target: str = "best", input_norm: bool = False, sim: dict | None = None, workers: int = 2,
           progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
@@ -267,7 +271,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     with bar("probe: train", total=updates * len(streams)) as b:
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
-                               precision=precision, shift=shift, target=target,
+                               precision=precision, shift=shift, target=target, input_norm=input_norm,
                                advance=b.advance)
             probs[m] = predict(net, test, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
@@ -278,7 +282,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "shift_px": shift, "target": target,
+        "precision": precision, "shift_px": shift, "target": target, "input_norm": bool(input_norm),
         "seconds": round(time.monotonic() - t0, 1),
     })
     return report

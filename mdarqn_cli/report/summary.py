@@ -50,6 +50,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
     if run.get("agent.feature_norm", False):
         out.append("trunk features layer-normalised")
+    if run.get("agent.input_norm", False):
+        out.append("inputs standardised")
     return out
 
 
