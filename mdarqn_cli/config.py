@@ -53,7 +53,8 @@ class AgentConfig:
     #: see it (MDARQN only).
     feature_norm: bool = False
     #: False: the paper's input, frames scaled to [0, 1]. True: a named deviation (README "Does the agent
-    #: learn?"): each stream's input standardised by fixed per-modality constants (`networks.INPUT_STATS`).
+    #: learn?"): each grey frame standardised by its own mean and spread (`networks.standardise_frames`);
+    #: depth keeps the paper's input (its absolute values are the distance cue).
     input_norm: bool = False
 
 

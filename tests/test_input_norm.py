@@ -1,15 +1,16 @@
-"""`agent.input_norm` (a named deviation): each stream's input is standardised by fixed per-modality constants
-before the trunk sees it; the paper's network, its fingerprints and its weights files are untouched."""
+"""`agent.input_norm` (a named deviation): each grey frame is standardised by its own mean and spread before the
+trunk sees it; the paper's network, its fingerprints and its weights files are untouched."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from mdarqn_cli.agent.agent import DualStreamAgent
-from mdarqn_cli.agent.networks import INPUT_STATS, MDARQNStream, MDQNStream, make_stream
+from mdarqn_cli.agent.networks import FRAME_STD_FLOOR, MDARQNStream, make_stream
 from mdarqn_cli.config import resolve
 from mdarqn_cli.protocol.stages.common import agent_slice
 
@@ -25,35 +26,38 @@ def _first_layer_input(net: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
 
 
 @pytest.mark.parametrize("model", ["mdarqn", "mdqn"])
-@pytest.mark.parametrize("modality", ["gray", "depth"])
-def test_the_first_layer_sees_the_input_standardised_by_the_modality_constants(model: str, modality: str):
+def test_the_first_layer_sees_each_frame_standardised_by_its_own_statistics(model: str):
     torch.manual_seed(0)
-    x = torch.rand(2, 8, 198, 198)
-    normed = make_stream(model, input_norm=modality)
+    x = torch.rand(2, 8, 198, 198) * torch.rand(2, 8, 1, 1)  # frames of different contrast
+    normed = make_stream(model, input_norm=True)
     plain = make_stream(model)
     plain.load_state_dict(normed.state_dict())  # no new parameter or buffer: the same keys
-    mean, std = INPUT_STATS[modality]
-    got = _first_layer_input(normed, x)
-    # computed by hand: (x - mean) / std, laid out as the first layer takes it
-    want = ((x - mean) / std).reshape(16, 1, 198, 198) if model == "mdarqn" else (x - mean) / std
-    assert torch.allclose(got, want, atol=1e-5)
-    assert torch.equal(_first_layer_input(plain, x), x.reshape_as(got))  # the paper's input is untouched
+    got = _first_layer_input(normed, x).reshape(2, 8, 198, 198).double()
+    # computed by hand, frame by frame, in float64 with numpy
+    xs = x.double().numpy()
+    for b in range(2):
+        for t in range(8):
+            f = xs[b, t]
+            want = (f - f.mean()) / (f.std(ddof=1) + FRAME_STD_FLOOR)
+            assert np.allclose(got[b, t].numpy(), want, atol=1e-4)
+    assert torch.equal(_first_layer_input(plain, x).reshape_as(x), x)  # the paper's input is untouched
+
+
+def test_a_brighter_scene_gives_the_same_q_values_only_with_it():
+    torch.manual_seed(1)
+    x = torch.rand(2, 8, 198, 198) * 0.6
+    normed, plain = make_stream("mdarqn", input_norm=True), make_stream("mdarqn")
+    plain.load_state_dict(normed.state_dict())
     with torch.no_grad():
-        assert torch.allclose(normed(x).q, plain((x - mean) / std).q, atol=1e-5)
-        assert not torch.allclose(normed(x).q, plain(x).q, atol=1e-4)
+        assert torch.allclose(normed(x + 0.3).q, normed(x).q, atol=1e-5)  # the lighting's level cancels
+        assert not torch.allclose(plain(x + 0.3).q, plain(x).q, atol=1e-4)
 
 
-def test_grey_is_spread_far_less_than_depth_which_is_why_it_is_standardised():
-    # the constants' documented reading (networks.INPUT_STATS): grey's spread is a fraction of depth's
-    assert INPUT_STATS["gray"][1] < 0.5 * INPUT_STATS["depth"][1]
-    assert all(0 < m < 1 and 0 < s < 1 for m, s in INPUT_STATS.values())
-
-
-def test_an_unknown_modality_is_refused():
-    with pytest.raises(ValueError, match="input_norm"):
-        MDARQNStream(input_norm="rgb")
-    with pytest.raises(ValueError, match="input_norm"):
-        MDQNStream(input_norm="colour")
+def test_the_agent_standardises_the_grey_stream_only():
+    agent = DualStreamAgent(input_norm=True)
+    assert agent.learners["gray"].online.input_norm and agent.learners["gray"].target.input_norm
+    assert not agent.learners["depth"].online.input_norm  # depth's absolute values are the distance cue
+    assert not DualStreamAgent().learners["gray"].online.input_norm
 
 
 def test_the_paper_network_fingerprint_is_unchanged_and_the_variant_has_its_own():
@@ -61,20 +65,12 @@ def test_the_paper_network_fingerprint_is_unchanged_and_the_variant_has_its_own(
     assert agent_slice(resolve(None, overrides=["agent.input_norm=true"]))["agent"]["input_norm"] is True
 
 
-def test_the_agent_standardises_each_stream_by_its_own_modality():
-    agent = DualStreamAgent(input_norm=True)
-    assert agent.learners["gray"].online.input_stats == INPUT_STATS["gray"]
-    assert agent.learners["depth"].online.input_stats == INPUT_STATS["depth"]
-    assert agent.learners["depth"].target.input_stats == INPUT_STATS["depth"]
-    assert DualStreamAgent().learners["gray"].online.input_stats is None
-
-
 def test_weights_of_a_standardised_network_are_refused_by_the_papers(tmp_path: Path):
-    normed = DualStreamAgent(streams=["depth"], input_norm=True)
+    normed = DualStreamAgent(streams=["gray"], input_norm=True)
     normed.save_weights(tmp_path / "w")
     with pytest.raises(ValueError, match="input_norm"):
-        DualStreamAgent(streams=["depth"]).load_weights(tmp_path / "w")
-    DualStreamAgent(streams=["depth"], input_norm=True).load_weights(tmp_path / "w")
+        DualStreamAgent(streams=["gray"]).load_weights(tmp_path / "w")
+    DualStreamAgent(streams=["gray"], input_norm=True).load_weights(tmp_path / "w")
 
 
 def test_the_summary_names_it():

@@ -77,7 +77,7 @@ class DualStreamAgent:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
                 net = make_stream(model, attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
-                                  input_norm=stream if input_norm else None)
+                                  input_norm=input_norm and stream == "gray")
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer)

@@ -24,11 +24,10 @@ HIDDEN = 256
 #: A gate pre-activation beyond +-4 is saturated: sigmoid's slope there is below 0.018 (0.25 at 0), tanh's
 #: below 0.0014 (1 at 0), so almost no gradient passes and h_t hardly depends on z_t.
 SATURATED = 4.0
-#: `input_norm` (a named deviation, `agent.input_norm`; not in the paper): the mean and standard deviation of each
-#: modality's network input ([0, 1], `augment.scale_into`) over the simulated world's 8-frame crops (300 steps of
-#: the probe's training worlds, measured 2026-12-17). Grey varies 2.7x less than depth (0.14 against 0.39), so at
-#: PyTorch's default initialisation the grey trunk's first layer sees mostly the image's mean level.
-INPUT_STATS: dict[str, tuple[float, float]] = {"gray": (0.41, 0.14), "depth": (0.36, 0.39)}
+#: `input_norm` (a named deviation, `agent.input_norm`; not in the paper): added to a frame's standard deviation
+#: before dividing by it (`standardise_frames`), so a nearly uniform frame is not blown up to noise. Grey crops of
+#: the simulated world spread by 0.11 within a frame on average ([0, 1] input; depth's by 0.31).
+FRAME_STD_FLOOR = 0.02
 
 
 @dataclass
@@ -121,15 +120,15 @@ class MDARQNStream(nn.Module):
     PyTorch's default initialisation the trunk's output is about 1e-2 in size (issue 11), so the LSTM's gates
     hardly depend on z_t; normalised, z_t is O(1) from the first update.
 
-    input_norm (a named deviation, `agent.input_norm`; not in the paper): the modality whose fixed `INPUT_STATS`
-    standardise x before the trunk, x <- (x - mean) / std, or None (the paper's [0, 1] input). No parameter and
-    no state: the weights files keep their keys, and their metadata names the variant.
+    input_norm (a named deviation, `agent.input_norm`, which gives it to the grey stream; not in the paper): every
+    frame is standardised by its own mean and spread before the trunk (`standardise_frames`), instead of the
+    paper's [0, 1] input. No parameter and no state: the weights files keep their keys; their metadata names it.
     """
 
     def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False,
-                 input_norm: str | None = None) -> None:
+                 input_norm: bool = False) -> None:
         super().__init__()
-        self.input_stats = _input_stats(input_norm)
+        self.input_norm = bool(input_norm)
         self.use_attention = attention
         self.q_head_relu = q_head_relu
         self.trunk = conv_trunk()
@@ -148,7 +147,7 @@ class MDARQNStream(nn.Module):
         b, t = x.shape[0], x.shape[1]
         if x.shape[1:] != (FRAMES, CROP, CROP):
             raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
-        frames = standardise(x, self.input_stats).reshape(b * t, 1, CROP, CROP)
+        frames = (standardise_frames(x) if self.input_norm else x).reshape(b * t, 1, CROP, CROP)
         feat = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # [B*8, D, 7, 7]
         a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
         if self.feature_norm is not None:
@@ -187,9 +186,9 @@ class MDQNStream(nn.Module):
     64@5x5 -> ReLU -> maxpool 2 (10 -> 5); Linear(64*5*5 = 1600, 256) -> ReLU -> Linear(256, 4).
     """
 
-    def __init__(self, input_norm: str | None = None) -> None:
+    def __init__(self, input_norm: bool = False) -> None:
         super().__init__()
-        self.input_stats = _input_stats(input_norm)
+        self.input_norm = bool(input_norm)
         self.features = nn.Sequential(
             nn.Conv2d(FRAMES, 16, 9, stride=3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
             nn.Conv2d(16, 32, 5), nn.ReLU(), nn.MaxPool2d(2),
@@ -202,32 +201,26 @@ class MDQNStream(nn.Module):
         """x: [B, 8, 198, 198] in [0, 1] -> q [B, 1, 4] (one time step), attention None."""
         if x.shape[1:] != (FRAMES, CROP, CROP):
             raise ValueError(f"MDQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
-        feat = self.features(standardise(x, self.input_stats).contiguous(memory_format=torch.channels_last))
+        x = standardise_frames(x) if self.input_norm else x
+        feat = self.features(x.contiguous(memory_format=torch.channels_last))
         # Flatten in (channel, row, column) order whatever the memory format, as Torch7's View did.
         q = self.head(feat.contiguous().flatten(1))
         return StreamOutput(q=q.float().unsqueeze(1), attention=None)
 
 
-def _input_stats(input_norm: str | None) -> tuple[float, float] | None:
-    if input_norm is None:
-        return None
-    if input_norm not in INPUT_STATS:
-        raise ValueError(f"input_norm must be a modality ({', '.join(INPUT_STATS)}) or None, got {input_norm!r}")
-    return INPUT_STATS[input_norm]
-
-
-def standardise(x: torch.Tensor, stats: tuple[float, float] | None) -> torch.Tensor:
-    """(x - mean) / std for `stats` = (mean, std), or x itself for None (`INPUT_STATS`)."""
-    if stats is None:
-        return x
-    mean, std = stats
-    return (x - mean) * (1.0 / std)
+def standardise_frames(x: torch.Tensor) -> torch.Tensor:
+    """x [B, T, H, W] with each frame standardised by its own statistics: (x - mean) / (std + FRAME_STD_FLOOR),
+    mean and (unbiased) std over the frame's H x W pixels. The scene's lighting and shades, which vary from one
+    simulated episode to the next and decide no label, then no longer set the level the trunk sees."""
+    mean = x.mean(dim=(-2, -1), keepdim=True)
+    std = x.std(dim=(-2, -1), keepdim=True)
+    return (x - mean) / (std + FRAME_STD_FLOOR)
 
 
 def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
-                feature_norm: bool = False, input_norm: str | None = None) -> nn.Module:
-    """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: the
-    stream's modality to standardise its input by `INPUT_STATS`, or None."""
+                feature_norm: bool = False, input_norm: bool = False) -> nn.Module:
+    """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: each
+    frame standardised by its own statistics (`standardise_frames`)."""
     if model == "mdarqn":
         return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
                             input_norm=input_norm)

@@ -129,9 +129,9 @@ def probe(
                                help="What the streams learn: the oracle's best action (cross-entropy, the issue's "
                                     "probe), or any acceptable one (-log P(acceptable), what accuracy scores)."),
     input_norm: bool = typer.Option(False, "--input-norm",
-                                    help="Train the agent.input_norm variant: each stream's input standardised "
-                                         "by fixed per-modality constants (a named deviation; default: the "
-                                         "paper's [0, 1] input)."),
+                                    help="Train the agent.input_norm variant: each grey frame standardised by "
+                                         "its own mean and spread (a named deviation; default: the paper's [0, 1] "
+                                         "input)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:

@@ -23,7 +23,7 @@ pixels, as the campaign's random crops do (paper V-E), without their mirror. Mea
 (README, "The simulated world"), a 10-pixel shift helps most the offered-hand cue.
 
 `input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
-variant of the stream: its input standardised by fixed per-modality constants (`networks.INPUT_STATS`).
+variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
 """
 
 from __future__ import annotations
@@ -178,14 +178,14 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
                  advance: Callable[[int], None] | None = None) -> Any:
     """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
-    is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: the stream standardises
-    its input (`networks.INPUT_STATS`)."""
+    is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
+    each frame (`networks.standardise_frames`)."""
     import torch
 
     from mdarqn_cli.agent.networks import MDARQNStream
 
     torch.manual_seed(seed)
-    net = MDARQNStream(input_norm=modality if input_norm else None)
+    net = MDARQNStream(input_norm=input_norm and modality == "gray")
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
