@@ -50,6 +50,13 @@ def test_mdqn_depth_campaign_trains_mdqn(tmp_path):
     recs = InteractionLogReader(run / "day_01" / "collect" / "interactions.mcap").records()
     assert all(r["reward"] == -0.5 for r in recs if r["handshake"] == "failure")
     assert all(r["reward"] == 1.0 for r in recs if r["handshake"] == "success")
+    # the learn stage counts the handshakes its memory holds: every step whose successor is in the same episode
+    exp = [r for r, nxt in zip(recs, recs[1:]) if nxt["episode"] == r["episode"]]
+    learned = json.loads((run / "day_01" / "learn" / "DONE.json").read_text())["metrics"]
+    assert learned["memory_experiences"] == len(exp) == learned["experiences"] == 9  # 3 episodes of 4; one row each
+    assert learned["memory_handshakes_ok"] == sum(r["handshake"] == "success" for r in exp)
+    assert learned["memory_handshakes_failed"] == sum(r["handshake"] == "failure" for r in exp)
+    assert learned["draws_per_row"] == round(learned["updates"] * 4 / 9, 3)  # smoke: minibatch 4
 
 
 def test_day_order_and_campaign_discovery(tmp_path):

@@ -111,3 +111,22 @@ def test_plan_outside_the_log_is_rejected(logs: dict[str, Path]) -> None:
         mem.add_day(logs["b"], centre_plan(6))
     with pytest.raises(DataError, match="empty"):
         mem.sample(1, np.random.default_rng(0))
+
+
+def test_handshake_outcomes_count_the_experiences_in_memory(tmp_path: Path) -> None:
+    """Successful (+1) and failed handshakes among the experiences kept, hand-counted: a day's last step has no
+    successor, so it is not an experience, and capacity drops the oldest."""
+    actions = [3, 3, 0, 3, 1, 3, 3, 3]
+    rewards = [1.0, -1.0, 0.0, 1.0, 0.0, -1.0, 1.0, 1.0]  # step 7 (a success) ends the day: no experience
+    path = tmp_path / "hs.mcap"
+    depth = np.stack([DEPTH_PATTERN] * 8)
+    with InteractionLogWriter(path, {"day": "1"}) as w:
+        for i, (a, r) in enumerate(zip(actions, rewards, strict=True)):
+            w.write_step({"day": 1, "step": i, "episode": 0, "action": a, "greedy": False, "reward": r,
+                          "logged_only": False}, None, depth)
+    mem = ReplayMemory(capacity=100)
+    mem.add_day(path, centre_plan(8))
+    assert mem.handshake_outcomes() == (3, 2)  # steps 0, 3, 6 succeed; 1, 5 fail
+    small = ReplayMemory(capacity=3)  # experiences 4, 5, 6 remain
+    small.add_day(path, make_plan(np.arange(8), augment=True, rng=np.random.default_rng(0)))
+    assert small.handshake_outcomes() == (1, 1) and small.n_experiences == 3 and len(small) == 6

@@ -187,12 +187,16 @@ def test_learning_table_takes_done_metrics_else_the_mean_of_metrics_jsonl(tmp_pa
     curve = [{"gray": {"td_loss": 0.1, "mean_max_q": 1.0}, "depth": {"td_loss": 0.5, "mean_max_q": 2.0}},
              {"gray": {"td_loss": 0.3, "mean_max_q": 3.0}, "depth": {"td_loss": 0.7, "mean_max_q": 4.0}}]
     write_learn(root, 1, curve, {"updates": 2, "experiences": 18})  # no per-stream means: from the curve
-    write_learn(root, 2, curve, {"updates": 2, "experiences": 36, "gray_td_loss": 0.25,
+    write_learn(root, 2, curve, {"updates": 2, "experiences": 36, "memory_experiences": 18,
+                                 "memory_handshakes_ok": 3, "memory_handshakes_failed": 5, "draws_per_row": 1.389,
+                                 "gray_td_loss": 0.25,
                                  "gray_mean_max_q": 9.0, "depth_td_loss": 0.125, "depth_mean_max_q": 8.0})
     t = learning_table(read_run(root))
     assert t.row("1")["gray TD loss"] == "0.2000" and t.row("1")["gray mean max-Q"] == "2.0000"
     assert t.row("1")["depth TD loss"] == "0.6000" and t.row("1")["depth mean max-Q"] == "3.0000"
-    assert t.row("1")["Experiences"] == "18"
+    assert t.row("1")["Memory rows"] == "18" and t.row("1")["Handshakes in memory (ok/failed)"] == "n/a"
+    assert t.row("2")["Experiences"] == "18" and t.row("2")["Handshakes in memory (ok/failed)"] == "3/5"
+    assert t.row("2")["Draws per row"] == "1.39"
     assert t.row("2")["gray TD loss"] == "0.2500" and t.row("2")["depth mean max-Q"] == "8.0000"
 
 
@@ -280,7 +284,8 @@ def test_single_stream_mdqn_campaign(tmp_path):
     full_day(root, 1, 0.5, streams=("depth",), overlays=[panel(0, 1, 1, [1], True)])
     page = report(root)
     lt = learning_table(read_run(root))
-    assert lt.columns == ["Day", "Updates", "Experiences", "depth TD loss", "depth mean max-Q"]
+    assert lt.columns == ["Day", "Updates", "Memory rows", "Experiences", "Handshakes in memory (ok/failed)",
+                          "Draws per row", "depth TD loss", "depth mean max-Q"]
     assert "depth accuracy" in evaluation_table(read_run(root)).columns
     assert "gray accuracy" not in evaluation_table(read_run(root)).columns
     assert "no attention map" in page.read_text()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdarqn_cli.constants import CROP, MODALITIES
+from mdarqn_cli.constants import CROP, HANDSHAKE, MODALITIES
 from mdarqn_cli.data.augment import AugmentationPlan, apply_crop, scale_into
 from mdarqn_cli.data.logs import InteractionLogReader
 from mdarqn_cli.errors import DataError
@@ -49,6 +49,8 @@ class ReplayMemory:
         self._plans: list[AugmentationPlan] = []
         self._cache: OrderedDict[tuple[int, int, str], np.ndarray] = OrderedDict()
         self._rows = np.zeros((0, 5), dtype=np.int64)  # log, step, x0, y0, mirror
+        #: Per added log, the positions of its experiences still in memory.
+        self._kept: list[np.ndarray] = []
         #: Experiences (steps with a successor) in memory: at most `capacity`.
         self.n_experiences = 0
 
@@ -90,7 +92,24 @@ class ReplayMemory:
             rows.append(np.stack([np.full(n, k, np.int64), plan.step[mask], plan.x0[mask], plan.y0[mask],
                                   plan.mirror[mask].astype(np.int64)], axis=1))
         self._rows = np.concatenate(rows) if rows else np.zeros((0, 5), np.int64)
+        self._kept = kept
         self.n_experiences = int(sum(x.shape[0] for x in kept))
+
+    def handshake_outcomes(self) -> tuple[int, int]:
+        """(successful, failed) handshakes among the experiences in memory (action handshake, reward > 0 / not).
+
+        The successes are the only experiences whose target tells a ready person from anyone else (paper V-C's
+        +1), so their number bounds what a day's learner can learn of the handshake cue (README "Does the
+        agent learn?": with 24 of them a day-1 learner's held-out handshake AUC falls after 300 updates).
+        """
+        ok = failed = 0
+        for records, kept in zip(self._records, self._kept):
+            for i in kept.tolist():
+                r = records[i]
+                if int(r["action"]) == HANDSHAKE:
+                    ok += float(r["reward"]) > 0
+                    failed += float(r["reward"]) <= 0
+        return int(ok), int(failed)
 
     def __len__(self) -> int:
         """The number of sampleable (experience, variant) rows."""

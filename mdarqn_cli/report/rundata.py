@@ -27,7 +27,7 @@ class DayRecord:
     states: dict[str, str]  # stage -> done | in progress | failed | pending
     collect: dict[str, Any] | None = None  # collect/summary.json (else the DONE metrics)
     learn: dict[str, dict[str, float]] | None = None  # stream -> {td_loss, mean_max_q} (day means)
-    learn_counts: dict[str, Any] | None = None  # updates, experiences
+    learn_counts: dict[str, Any] | None = None  # updates, memory rows and experiences, handshakes in memory
     learn_curve: list[dict[str, Any]] = field(default_factory=list)  # learn/metrics.jsonl lines
     evaluate: dict[str, Any] | None = None  # evaluate/metrics.json
 
@@ -145,7 +145,9 @@ def read_day(run: RunDir, day: int, streams: list[str], failed: set[tuple[int, s
         rec.learn_curve = run.learn_metrics(day)
         rec.learn = _learn_means(done, rec.learn_curve, streams)
         metrics = (done or {}).get("metrics", {})
-        rec.learn_counts = {k: metrics.get(k) for k in ("updates", "experiences")}
+        rec.learn_counts = {k: metrics.get(k) for k in ("updates", "experiences", "memory_experiences",
+                                                        "memory_handshakes_ok", "memory_handshakes_failed",
+                                                        "draws_per_row")}
     if rec.states["evaluate"] == "done":
         rec.evaluate = run.eval_metrics(day)
     return rec

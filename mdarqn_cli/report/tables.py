@@ -120,7 +120,7 @@ def _robot_cells(days: list[int]) -> list[str]:
 
 def learning_table(run: RunData) -> Table:
     """Per day: TD loss and mean max-Q (day means over the learn stage's updates), per stream."""
-    cols = ["Day", "Updates", "Experiences"]
+    cols = ["Day", "Updates", "Memory rows", "Experiences", "Handshakes in memory (ok/failed)", "Draws per row"]
     for m in run.streams:
         cols += [f"{m} TD loss", f"{m} mean max-Q"]
     rows = []
@@ -129,13 +129,20 @@ def learning_table(run: RunData) -> Table:
             rows.append([str(rec.day), rec.states["learn"], *[""] * (len(cols) - 2)])
             continue
         counts = rec.learn_counts or {}
-        row = [str(rec.day), fmt(counts.get("updates")), fmt(counts.get("experiences"))]
+        ok, failed = counts.get("memory_handshakes_ok"), counts.get("memory_handshakes_failed")
+        row = [str(rec.day), fmt(counts.get("updates")), fmt(counts.get("experiences")),
+               fmt(counts.get("memory_experiences")), NA if ok is None else f"{ok}/{failed}",
+               fmt(counts.get("draws_per_row"), 2)]
         for m in run.streams:
             v = (rec.learn or {}).get(m, {})
             row += [fmt(v.get("td_loss"), 4), fmt(v.get("mean_max_q"), 4)]
         rows.append(row)
-    note = ("TD loss: the Huber loss of eq. (1) with delta 1, mean per update over the day; mean max-Q: "
-            "max_a Q(s, a) of the online network, mean over the day's minibatches.")
+    note = ("Memory rows: the (experience, augmented variant) rows the day's minibatches are drawn from; "
+            "handshakes in memory: successful (+1) and failed ones among its experiences, the only targets that "
+            "tell a ready person from anyone else; draws per row: updates x minibatch / memory rows, how often "
+            "the day revisits each row (a few successes revisited many times are memorised, not learnt; README "
+            "\"Does the agent learn?\"). TD loss: the Huber loss of eq. (1) with delta 1, mean per update over "
+            "the day; mean max-Q: max_a Q(s, a) of the online network, mean over the day's minibatches.")
     return Table("Learning per day", cols, rows, note)
 
 

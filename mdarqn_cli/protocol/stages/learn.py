@@ -138,7 +138,11 @@ def run(ctx) -> dict[str, Any]:
     agent.save_weights(str(work / "online"))
     if ckpt.exists():
         ckpt.unlink()
-    return {"updates": day.total, "experiences": len(day.memory), "target_rows_evaluated": int(day.cache.known.sum()),
+    ok, failed = day.memory.handshake_outcomes()
+    return {"updates": day.total, "experiences": len(day.memory), "memory_experiences": day.memory.n_experiences,
+            "memory_handshakes_ok": ok, "memory_handshakes_failed": failed,
+            "draws_per_row": round(day.total * lc.minibatch / max(len(day.memory), 1), 3),
+            "target_rows_evaluated": int(day.cache.known.sum()),
             **summarise([json.loads(x) for x in metrics_path.read_text().splitlines()], streams)}
 
 
