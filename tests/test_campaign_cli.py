@@ -51,7 +51,7 @@ def test_mdqn_depth_campaign_trains_mdqn(tmp_path):
     assert all(r["reward"] == -0.5 for r in recs if r["handshake"] == "failure")
     assert all(r["reward"] == 1.0 for r in recs if r["handshake"] == "success")
     # the learn stage counts the handshakes its memory holds: every step whose successor is in the same episode
-    exp = [r for r, nxt in zip(recs, recs[1:]) if nxt["episode"] == r["episode"]]
+    exp = [r for r, nxt in zip(recs, recs[1:], strict=False) if nxt["episode"] == r["episode"]]
     learned = json.loads((run / "day_01" / "learn" / "DONE.json").read_text())["metrics"]
     assert learned["memory_experiences"] == len(exp) == learned["experiences"] == 9  # 3 episodes of 4; one row each
     assert learned["memory_handshakes_ok"] == sum(r["handshake"] == "success" for r in exp)

@@ -103,7 +103,7 @@ class ReplayMemory:
         agent learn?": with 24 of them a day-1 learner's held-out handshake AUC falls after 300 updates).
         """
         ok = failed = 0
-        for records, kept in zip(self._records, self._kept):
+        for records, kept in zip(self._records, self._kept, strict=True):
             for i in kept.tolist():
                 r = records[i]
                 if int(r["action"]) == HANDSHAKE:
