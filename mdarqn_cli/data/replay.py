@@ -99,8 +99,9 @@ class ReplayMemory:
         """(successful, failed) handshakes among the experiences in memory (action handshake, reward > 0 / not).
 
         The successes are the only experiences whose target tells a ready person from anyone else (paper V-C's
-        +1), so their number bounds what a day's learner can learn of the handshake cue (README "Does the
-        agent learn?": with 24 of them a day-1 learner's held-out handshake AUC falls after 300 updates).
+        +1), so their number bounds what a day's learner can learn of the handshake cue (README "Starved of
+        successful handshakes": with 24 of them and centre crops only, a day-1 learner's held-out handshake AUC
+        falls back to chance after 300 updates).
         """
         ok = failed = 0
         for records, kept in zip(self._records, self._kept, strict=True):

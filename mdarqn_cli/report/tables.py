@@ -119,7 +119,8 @@ def _robot_cells(days: list[int]) -> list[str]:
 
 
 def learning_table(run: RunData) -> Table:
-    """Per day: TD loss and mean max-Q (day means over the learn stage's updates), per stream."""
+    """Per day: what the memory held (rows, experiences, handshakes, draws per row), and per stream the TD loss
+    and mean max-Q (day means over the learn stage's updates)."""
     cols = ["Day", "Updates", "Memory rows", "Experiences", "Handshakes in memory (ok/failed)", "Draws per row"]
     for m in run.streams:
         cols += [f"{m} TD loss", f"{m} mean max-Q"]
