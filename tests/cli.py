@@ -37,3 +37,15 @@ def events(run: Path) -> list[dict]:
     import json
 
     return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]
+
+
+def assert_ranking_agrees_with_greedy(test_metrics: dict) -> None:
+    """An evaluate stage's `test` metrics: each network's handshake ranking (AUC, median margins) agrees with its
+    greedy TPR and FPR, which are computed apart from it. The greedy action is the handshake exactly where the
+    margin is above 0, so a median margin above (below) 0 means a rate of at least (at most) one half."""
+    for name, m in test_metrics.items():
+        rk = m["handshake_ranking"]
+        assert rk["auc"] is None or 0.0 <= rk["auc"] <= 1.0, name
+        for med, rate in ((rk["margin_acceptable"], m["tpr"]), (rk["margin_other"], m["fpr"])):
+            if med is not None and rate is not None and med != 0:
+                assert rate >= 0.5 if med > 0 else rate <= 0.5, (name, med, rate)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import yaml
+from cli import assert_ranking_agrees_with_greedy
 from safetensors.torch import load_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +46,9 @@ def test_mdqn_depth_campaign_trains_mdqn(tmp_path):
     m = json.loads((run / "day_01" / "evaluate" / "metrics.json").read_text())
     assert set(m["test"]) == {"fused", "depth"} and m["test"]["fused"]["steps"] == 8
     assert m["overlays"]  # panels without an attention map
+    # one stream: the fusion passes its raw Q-values through, so the two rankings are the same numbers
+    assert m["test"]["fused"]["handshake_ranking"] == m["test"]["depth"]["handshake_ranking"]
+    assert_ranking_agrees_with_greedy(m["test"])
     # a failed handshake costs the configured penalty
     from mdarqn_cli.data.logs import InteractionLogReader
     recs = InteractionLogReader(run / "day_01" / "collect" / "interactions.mcap").records()

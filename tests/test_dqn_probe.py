@@ -1,5 +1,5 @@
-"""`mdarqn env dqn-probe` (issue 11): the handshake AUC and the day-1 rewards by hand, its CLI's refusals, and
-(slow) a small real run through the CLI."""
+"""`mdarqn env dqn-probe` (issue 11): the handshake AUC and ranking (which the evaluate stage also reports) and
+the day-1 rewards by hand, its CLI's refusals, and (slow) a small real run through the CLI."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from mdarqn_cli.evaluation.dqn_probe import day_one_rewards, handshake_auc
+from mdarqn_cli.evaluation.dqn_probe import day_one_rewards
+from mdarqn_cli.evaluation.metrics import handshake_auc, handshake_ranking
 from mdarqn_cli.evaluation.probe import ProbeData
 
 S = 3  # handshake
@@ -27,6 +28,23 @@ def test_handshake_auc_by_hand():
     # separating perfectly, and reversed
     assert handshake_auc(q[[0, 2]], [[S], [0]]) == 1.0
     assert handshake_auc(q[[0, 2]], [[0], [S]]) == 0.0
+
+
+def test_handshake_ranking_by_hand():
+    # the same four steps: margins 0.5, -0.25 (acceptable) and 0.125, -0.25 (not)
+    q = np.array([[0, 0.125, 0, 0.625], [0.5, 0, 0, 0.25], [0.25, 0, 0, 0.375], [0, 0.75, 0, 0.5]])
+    r = handshake_ranking(q, [[S], [2, S], [0], [1]])
+    assert r == {"auc": pytest.approx(0.625), "margin_acceptable": pytest.approx(0.125),
+                 "margin_other": pytest.approx(-0.0625)}
+    # a ranking learnt but not acted on: every margin below 0 (no greedy handshake), yet perfectly ordered
+    q2 = np.array([[0, 0, 0, -0.25], [0, 0, 0, -0.5], [0, 0, 0, -1.0], [0, 0, 0, -0.75]])
+    r2 = handshake_ranking(q2, [[S], [S], [0], [1, 2]])
+    assert r2 == {"auc": 1.0, "margin_acceptable": pytest.approx(-0.375), "margin_other": pytest.approx(-0.875)}
+    # one kind of step absent: no AUC, no median for the missing kind
+    assert handshake_ranking(q2[:2], [[S], [S]]) == {"auc": None, "margin_acceptable": pytest.approx(-0.375),
+                                                    "margin_other": None}
+    with pytest.raises(ValueError):
+        handshake_ranking(q2, [[S]])
 
 
 def test_day_one_rewards_follow_the_paper():

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from cli import assert_ranking_agrees_with_greedy
 from PIL import Image
 
 from mdarqn_cli.errors import UserError
@@ -31,6 +32,7 @@ from mdarqn_cli.report.tables import (
     ordering,
     penalty_groups,
     penalty_table,
+    ranking_table,
     table1,
 )
 
@@ -208,6 +210,25 @@ def test_evaluation_table_and_undefined_ratios(tmp_path):
     assert (r["Accuracy"], r["TPR"], r["FPR"]) == ("0.625", "n/a", "0.500")
     assert r["Handshake ratio"] == "n/a" and r["Handshakes (success/attempts)"] == "0/0"
     assert t.row("2")["Accuracy"] == "pending"
+
+
+def test_ranking_table_reads_each_stream_and_the_fusion(tmp_path):
+    root = make_campaign(tmp_path / "c", days=3)
+    write_evaluate(root, 1, 0.5, 0.0, 0.0, 0, 0)  # evaluated before the ranking was recorded
+    write_evaluate(root, 2, 0.5, 0.0, 0.0, 0, 0)
+    m = root / "day_02" / "evaluate" / "metrics.json"
+    metrics = json.loads(m.read_text())
+    metrics["test"]["depth"]["handshake_ranking"] = {"auc": 0.8125, "margin_acceptable": -0.125,
+                                                     "margin_other": -0.5}
+    metrics["test"]["fused"]["handshake_ranking"] = {"auc": 0.5, "margin_acceptable": None, "margin_other": -0.25}
+    m.write_text(json.dumps(metrics))
+    t = ranking_table(read_run(root))
+    assert t.columns[:4] == ["Day", "gray AUC", "gray margin (acceptable)", "gray margin (other)"]
+    assert t.columns[-3:] == ["fused AUC", "fused margin (acceptable)", "fused margin (other)"]
+    r = t.row("2")
+    assert (r["depth AUC"], r["depth margin (acceptable)"], r["depth margin (other)"]) == ("0.812", "-0.125", "-0.500")
+    assert (r["fused AUC"], r["fused margin (acceptable)"], r["gray AUC"]) == ("0.500", "n/a", "n/a")
+    assert t.row("1")["depth AUC"] == "n/a" and t.row("3")["gray AUC"] == "pending"
 
 
 def test_campaign_report_page_references_only_files_that_exist(tmp_path):
@@ -440,6 +461,8 @@ def test_report_of_a_real_smoke_campaign(tmp_path):
     metrics = json.loads((tmp_path / "smoke" / "day_01" / "evaluate" / "metrics.json").read_text())
     acc = metrics["test"]["fused"]["accuracy"]
     assert evaluation_table(run).row("1")["Accuracy"] == (f"{acc:.3f}" if acc is not None else "n/a")
+    assert_ranking_agrees_with_greedy(metrics["test"])
+    assert "Handshake ranking per day" in page.read_text()
     html = page.read_text()
     for ref in referenced_files(html):
         assert (page.parent / ref).is_file(), ref

@@ -26,28 +26,8 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS
+from mdarqn_cli.evaluation.metrics import handshake_auc
 from mdarqn_cli.evaluation.probe import TRAIN_BASE, ProbeData, gather, inputs, scores
-
-
-def handshake_auc(q: np.ndarray, acceptable: list[list[int]]) -> float | None:
-    """Rank AUC of Q(s, handshake) - max_{a != handshake} Q(s, a) for handshake-acceptable steps; None when
-    either class is empty. Ties count one half (the Mann-Whitney statistic)."""
-    margin = q[:, HANDSHAKE] - np.delete(q, HANDSHAKE, axis=1).max(axis=1)
-    pos = np.array([HANDSHAKE in a for a in acceptable])
-    n_pos, n_neg = int(pos.sum()), int((~pos).sum())
-    if n_pos == 0 or n_neg == 0:
-        return None
-    order = np.argsort(margin, kind="stable")
-    ranks = np.empty(len(margin))
-    sorted_m = margin[order]
-    i = 0
-    while i < len(sorted_m):  # average ranks over ties
-        j = i
-        while j + 1 < len(sorted_m) and sorted_m[j + 1] == sorted_m[i]:
-            j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2
-        i = j + 1
-    return float((ranks[pos].sum() - n_pos * (n_pos - 1) / 2) / (n_pos * n_neg))
 
 
 def day_one_rewards(data: ProbeData, failure_penalty: float) -> np.ndarray:

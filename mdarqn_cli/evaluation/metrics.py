@@ -1,4 +1,6 @@
-"""Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class."""
+"""Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class; and how well a
+network's handshake values rank the steps where a handshake is acceptable (`handshake_ranking`), which shows a
+learnt cue before the greedy policy acts on it (issue 11)."""
 
 from __future__ import annotations
 
@@ -34,3 +36,51 @@ def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -
 def handshake_ratio(successes: int, attempts: int) -> float | None:
     """Successful handshakes / handshake attempts (paper VI); None when the policy never tried."""
     return successes / attempts if attempts else None
+
+
+def handshake_auc(q: np.ndarray, acceptable: list[list[int]]) -> float | None:
+    """Rank AUC of Q(s, handshake) - max_{a != handshake} Q(s, a) for handshake-acceptable steps; None when
+    either class is empty. Ties count one half (the Mann-Whitney statistic)."""
+    margin = handshake_margin(q)
+    pos = np.array([HANDSHAKE in a for a in acceptable])
+    n_pos, n_neg = int(pos.sum()), int((~pos).sum())
+    if n_pos == 0 or n_neg == 0:
+        return None
+    order = np.argsort(margin, kind="stable")
+    ranks = np.empty(len(margin))
+    sorted_m = margin[order]
+    i = 0
+    while i < len(sorted_m):  # average ranks over ties
+        j = i
+        while j + 1 < len(sorted_m) and sorted_m[j + 1] == sorted_m[i]:
+            j += 1
+        ranks[order[i:j + 1]] = (i + j) / 2
+        i = j + 1
+    return float((ranks[pos].sum() - n_pos * (n_pos - 1) / 2) / (n_pos * n_neg))
+
+
+def handshake_margin(q: np.ndarray) -> np.ndarray:
+    """Q(s, handshake) - max_{a != handshake} Q(s, a) per row of q [N, 4]: > 0 exactly where the greedy action is
+    the handshake (ties aside)."""
+    q = np.asarray(q, dtype=np.float64)
+    return q[:, HANDSHAKE] - np.delete(q, HANDSHAKE, axis=1).max(axis=1)
+
+
+def handshake_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dict[str, float | None]:
+    """What Q-values [N, 4] have learnt of the handshake cue, whether or not the greedy policy offers a hand:
+
+    - auc: `handshake_auc` (0.5: blind; 1: every acceptable step ranked above every other one);
+    - margin_acceptable / margin_other: the median `handshake_margin` over the steps where a handshake is
+      acceptable / is not (None where there are none). A learnt ranking whose margins are all below 0 offers no
+      hand: TPR 0 beside an AUC well above 0.5 says the values separate ready people but sit below the greedy
+      threshold, which the failure penalty sets (a handshake is worth more than waiting where its estimated
+      success p satisfies p > penalty / (1 + penalty) on day 1).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if q.shape[0] != len(acceptable):
+        raise ValueError("q and acceptable differ in length")
+    margin = handshake_margin(q) if q.shape[0] else np.zeros(0)
+    pos = np.array([HANDSHAKE in set(a) for a in acceptable], dtype=bool)
+    return {"auc": handshake_auc(q, [list(a) for a in acceptable]) if q.shape[0] else None,
+            "margin_acceptable": float(np.median(margin[pos])) if pos.any() else None,
+            "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None}

@@ -37,6 +37,7 @@ from mdarqn_cli.report.tables import (
     ordering,
     penalty_groups,
     penalty_table,
+    ranking_table,
     table1,
     variants,
 )
@@ -147,7 +148,7 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                                        "entropy against uniform, the share of the LSTM's gates saturated, and "
                                        "each layer's update/weight ratio."))
     secs.append(learn)
-    ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run)])
+    ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run), ranking_table(run)])
     if figures.evaluation_figure(run, out / "evaluation.png", reference_accuracies(summary)):
         ev.blocks.insert(0, Figure("evaluation.png", "Accuracy, TPR and FPR of the greedy fused action on "
                                    "the test set, and the live handshake ratio, per evaluated day; grey "

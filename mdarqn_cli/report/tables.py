@@ -171,6 +171,31 @@ def evaluation_table(run: RunData) -> Table:
     return Table("Evaluation per day", cols, rows, note)
 
 
+def ranking_table(run: RunData) -> Table:
+    """Per day and stream (and fused): how well the handshake values rank the test steps where a handshake is
+    acceptable, whether or not the greedy policy offers a hand (`evaluation.metrics.handshake_ranking`)."""
+    names = [*run.streams, "fused"] if len(run.streams) > 1 else list(run.streams)
+    cols = ["Day"] + [f"{m} {c}" for m in names for c in ("AUC", "margin (acceptable)", "margin (other)")]
+    rows = []
+    for rec in run.days:
+        ev = rec.evaluate
+        if ev is None:
+            rows.append([str(rec.day), rec.states["evaluate"], *[""] * (len(cols) - 2)])
+            continue
+        row = [str(rec.day)]
+        for m in names:
+            rk = (ev.get("test", {}).get(m) or {}).get("handshake_ranking") or {}
+            row += [fmt(rk.get("auc")), fmt(rk.get("margin_acceptable")), fmt(rk.get("margin_other"))]
+        rows.append(row)
+    note = ("AUC: the probability that a random test step where a handshake is acceptable has a larger margin "
+            "Q(s, S) - max of the other Q-values than a random step where it is not (0.5: blind to the cue; 1: "
+            "perfectly ranked); margins: their medians over the two kinds of steps. The greedy action is the "
+            "handshake exactly where the margin is above 0, so an AUC well above 0.5 with margins all below 0 "
+            "is a cue learnt but not acted on (TPR 0): the failure penalty sets that threshold. n/a: evaluated "
+            "before this was recorded, or one kind of step is absent.")
+    return Table("Handshake ranking per day", cols, rows, note)
+
+
 # ------------------------------------------------------------------------------------ a sweep
 
 @dataclass

@@ -1,6 +1,7 @@
 """Stage `evaluate`: the day's network on the held-out test set and in live trials (paper VI, Table I).
 
-Accuracy, TPR and FPR of the greedy fused action and of each stream alone on the test set; the handshake
+Accuracy, TPR and FPR of the greedy fused action and of each stream alone on the test set, with how well each
+one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins); the handshake
 ratio of the greedy policy acting live (epsilon 0, attention steering) in held-out simulated scenes,
 the same scenes every day so that days compare; a few Fig. 3-style attention overlays.
 """
@@ -13,7 +14,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.evaluation.metrics import handshake_ratio, table1_metrics
+from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, table1_metrics
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
 from mdarqn_cli.seeding import episode_seed, rng_for
 
@@ -43,17 +44,19 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     reader = InteractionLogReader(ctx.input("testset") / LOG)
     n, bs = len(reader), cfg.evaluate.batch
     chosen: dict[str, list[int]] = {"fused": []}
-    q_all, att_last = [], []
+    q_by: dict[str, list[np.ndarray]] = {"fused": []}
+    att_last = []
     with ctx.progress(f"day {ctx.day} evaluate", total=n) as bar:
         for start in range(0, n, bs):
             idx = range(start, min(start + bs, n))
             obs = {m: np.stack([reader.frames(i, m) for i in idx]) for m in cfg.agent.streams}
             fused, per, att = agent.q_values(obs, depth_max_mm=cfg.depth_max_mm)
             fused = np.asarray(fused)
-            q_all.append(fused)
+            q_by["fused"].append(fused)
             chosen["fused"].extend(int(a) for a in fused.argmax(1))
             for m, q in per.items():
                 chosen.setdefault(m, []).extend(int(a) for a in np.asarray(q).argmax(1))
+                q_by.setdefault(m, []).append(np.asarray(q))
             a = steering_maps(att, cfg.steering.stream)
             if a is not None:
                 att_last.extend(np.asarray(a)[:, -1])
@@ -61,7 +64,10 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     records = reader.records()
     acceptable = [list(r["oracle"]["acceptable"]) for r in records]
     metrics = {k: table1_metrics(v, acceptable) for k, v in chosen.items()}
-    q = np.concatenate(q_all) if q_all else np.zeros((0, 4))
+    for k, qs in q_by.items():
+        metrics[k]["handshake_ranking"] = handshake_ranking(np.concatenate(qs) if qs else np.zeros((0, 4)),
+                                                            acceptable)
+    q = np.concatenate(q_by["fused"]) if q_by["fused"] else np.zeros((0, 4))
     panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
     return metrics, panels
 
