@@ -551,4 +551,16 @@ def test_learning_verdict_against_the_best_constant_and_day_1(tmp_path):
     text = learning_verdict(run(*[(0.5, [0, 4, 0, 0])] * 3))
     assert "-0.250 against the best constant action" in text and "+0.000 against day 1" in text
     assert "the same accuracy on all 3 evaluated days; one greedy action on 3 of 3 days." in text
+    # what the streams learnt of the handshake cue, policy aside: the best stream's AUC on the first and last day
+    # that recorded it, and whether the held-out hands are still below the greedy threshold
+    cue = run(*[(0.5, [0, 4, 0, 0])] * 3)
+    rank = {1: None, 2: ({"auc": 0.5, "margin_acceptable": -0.5}, {"auc": 0.625, "margin_acceptable": -0.25}),
+            3: ({"auc": 0.75, "margin_acceptable": 0.125}, {"auc": 0.875, "margin_acceptable": -0.125})}
+    for rec in cue.days:
+        if rank[rec.day]:
+            rec.evaluate["test"]["gray"] = {"handshake_ranking": rank[rec.day][0]}
+            rec.evaluate["test"]["depth"] = {"handshake_ranking": rank[rec.day][1]}
+    text = learning_verdict(cue)
+    assert ("the handshake cue (the best stream's handshake AUC, 0.5 blind): 0.875 (depth) on day 3 against 0.625 "
+            "(depth) on day 2, below the greedy threshold where a hand is held out (median margin -0.12).") in text
     assert learning_verdict(SimpleNamespace(root=tmp_path, days=[])) is None

@@ -150,10 +150,38 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     detail = [f"the same accuracy on all {len(days)} evaluated days"] if same and len(days) > 1 else []
     if one_action:
         detail.append(f"one greedy action on {one_action} of {len(days)} days")
+    cue = handshake_cue(run)
+    if cue:
+        detail.append(cue)
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
             + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
             "tells its states apart.")
+
+
+def handshake_cue(run: RunData) -> str | None:
+    """What the streams have learnt of the handshake cue, policy aside: the best stream's handshake AUC on the
+    test set (`evaluation.metrics.handshake_ranking`; 0.5 is blind) on the first and the last day that recorded
+    it, and whether its ready-looking steps are still below the greedy threshold (median margin below 0). None
+    when no evaluated day recorded it (campaigns evaluated before it was)."""
+    seen = []
+    for rec in run.days:
+        test = (rec.evaluate or {}).get("test") or {}
+        aucs = {m: (v.get("handshake_ranking") or {}) for m, v in test.items() if m != "fused"}
+        aucs = {m: r for m, r in aucs.items() if r.get("auc") is not None}
+        if aucs:
+            m = max(aucs, key=lambda k: aucs[k]["auc"])
+            seen.append((rec.day, m, aucs[m]))
+    if not seen:
+        return None
+    (d0, m0, r0), (d1, m1, r1) = seen[0], seen[-1]
+    text = f"the handshake cue (the best stream's handshake AUC, 0.5 blind): {fmt(r1['auc'])} ({m1}) on day {d1}"
+    if d1 != d0:
+        text += f" against {fmt(r0['auc'])} ({m0}) on day {d0}"
+    if r1.get("margin_acceptable") is not None and r1["margin_acceptable"] < 0:
+        text += ", below the greedy threshold where a hand is held out (median margin " \
+                f"{r1['margin_acceptable']:+.2f})"
+    return text
 
 
 def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
