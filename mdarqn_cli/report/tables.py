@@ -191,8 +191,11 @@ def ranking_table(run: RunData) -> Table:
             "Q(s, S) - max of the other Q-values than a random step where it is not (0.5: blind to the cue; 1: "
             "perfectly ranked); margins: their medians over the two kinds of steps. The greedy action is the "
             "handshake exactly where the margin is above 0, so an AUC well above 0.5 with margins all below 0 "
-            "is a cue learnt but not acted on (TPR 0): the failure penalty sets that threshold. n/a: evaluated "
-            "before this was recorded, or one kind of step is absent.")
+            "is a cue learnt but not acted on (TPR 0): the failure penalty sets that threshold. The fused column "
+            "ranks the fused values: the sum fusion maps each stream's lowest action to about 0, so while S is "
+            "the lowest value of both streams the fused margin compares only wait, look and wave and its AUC says "
+            "nothing of the cue (it can fall below 0.5); read the streams'. n/a: evaluated before this was "
+            "recorded, or one kind of step is absent.")
     return Table("Handshake ranking per day", cols, rows, note)
 
 
