@@ -18,7 +18,7 @@ from safetensors.torch import load_file, save_file
 
 from mdarqn_cli.agent.fusion import METHODS, fuse
 from mdarqn_cli.agent.learner import StreamLearner
-from mdarqn_cli.agent.networks import make_stream
+from mdarqn_cli.agent.networks import input_norm_for, make_stream
 from mdarqn_cli.agent.policy import epsilon_greedy
 from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, FRAMES, HEIGHT, MODALITIES, WIDTH
 from mdarqn_cli.data.augment import centre_box, crop_batch, to_network_input
@@ -77,7 +77,7 @@ class DualStreamAgent:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
                 net = make_stream(model, attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
-                                  input_norm=input_norm and stream == "gray")
+                                  input_norm=input_norm_for(stream, input_norm))
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer)

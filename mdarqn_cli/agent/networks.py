@@ -217,6 +217,16 @@ def standardise_frames(x: torch.Tensor) -> torch.Tensor:
     return (x - mean) / (std + FRAME_STD_FLOOR)
 
 
+#: The modalities `agent.input_norm` standardises (the grey stream only: depth's frames already spread three times as
+#: much, README "Grey frames standardised").
+INPUT_NORM_MODALITIES: tuple[str, ...] = ("gray",)
+
+
+def input_norm_for(modality: str, input_norm: bool) -> bool:
+    """Whether the stream of `modality` standardises its frames when `agent.input_norm` is `input_norm`."""
+    return bool(input_norm) and modality in INPUT_NORM_MODALITIES
+
+
 def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
                 feature_norm: bool = False, input_norm: bool = False) -> nn.Module:
     """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: each

@@ -71,7 +71,7 @@ def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updat
     import torch
 
     from mdarqn_cli.agent.learner import StreamLearner
-    from mdarqn_cli.agent.networks import make_stream
+    from mdarqn_cli.agent.networks import input_norm_for, make_stream
     from mdarqn_cli.protocol.stages.common import resolved_precision
     from mdarqn_cli.seeding import int_seed_for
 
@@ -84,7 +84,7 @@ def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updat
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int_seed_for(cfg.seed, 0, "init", 0))
         net = make_stream(cfg.agent.model, attention=cfg.agent.attention, q_head_relu=cfg.agent.q_head_relu,
-                          feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm and stream == "gray")
+                          feature_norm=cfg.agent.feature_norm, input_norm=input_norm_for(stream, cfg.agent.input_norm))
     lc = cfg.learn
     learner = StreamLearner(net, lr=lc.lr, gamma=0.0, loss_steps=cfg.agent.loss_steps, grad_clip=lc.grad_clip,
                             precision=precision, rms_decay=lc.rms_decay, rms_eps=lc.rms_eps, optimizer=lc.optimizer)

@@ -182,10 +182,10 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     each frame (`networks.standardise_frames`)."""
     import torch
 
-    from mdarqn_cli.agent.networks import MDARQNStream
+    from mdarqn_cli.agent.networks import MDARQNStream, input_norm_for
 
     torch.manual_seed(seed)
-    net = MDARQNStream(input_norm=input_norm and modality == "gray")
+    net = MDARQNStream(input_norm=input_norm_for(modality, input_norm))
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
