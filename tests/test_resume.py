@@ -143,6 +143,24 @@ def test_fork_shares_days_and_reproduces_the_parent(twin, tmp_path):
     assert r.returncode == 2 and "shared with the parent" in r.stderr
 
 
+def test_a_fork_extends_a_finished_campaign_as_if_it_had_been_planned_longer(twin, tmp_path):
+    """A 2-day campaign, finished, then extended to 3 days by a fork from day 3: its day 3 is the same bytes as
+    day 3 of the campaign planned with 3 days from the start (the twin)."""
+    short = tmp_path / "short" / "smoke"
+    mdarqn("campaign", "new", str(short), "--config", str(SMOKE), *CKPT2, "--set", "days=2")
+    mdarqn("campaign", "run", "--run", str(short), "--quiet")
+    longer = tmp_path / "longer" / "smoke"
+    r = mdarqn("campaign", "fork", str(short), str(longer), "--from-day", "3", check=False)
+    assert r.returncode == 2 and "--set days=3" in r.stderr  # the fork would have nothing to run
+    r = mdarqn("campaign", "fork", str(short), str(longer), "--from-day", "4", "--set", "days=4", check=False)
+    assert r.returncode == 2 and "expected 2..3" in r.stderr  # no gap after the parent's last day
+    mdarqn("campaign", "fork", str(short), str(longer), "--from-day", "3", "--set", "days=3")
+    mdarqn("campaign", "run", "--run", str(longer), "--quiet")
+    t, f = hashes(twin), hashes(longer)
+    day3 = {k: v for k, v in t.items() if k.startswith("day_03")}
+    assert day3 and {k: v for k, v in f.items() if k.startswith("day_03")} == day3
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
                     reason="three stages in three processes, about 30 s; the fork without overrides runs by "

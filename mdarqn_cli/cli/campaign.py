@@ -207,7 +207,9 @@ def fork(
                                  "--from-day must be done)."),
     new_name: str = typer.Argument(..., metavar="NEW", help="Name (under runs/) or directory of the new campaign."),
     from_day: int = typer.Option(..., "--from-day", metavar="DAY", help="First day that differs (2..the "
-                                 "parent's days); days before it are shared."),
+                                 "parent's days + 1); days before it are shared. The day after the parent's last "
+                                 "extends a finished campaign: --from-day 4 --set days=5 adds days 4 and 5 to a "
+                                 "3-day one."),
     set_: list[str] = typer.Option([], "--set", metavar="KEY=VALUE", help="Override a key from that day on: "
                                    "--set learn.lr=0.0001, --set device=cuda."),
     augment: bool = typer.Option(None, "--augment/--no-augment", help="Ablate augmentation from that day on."),

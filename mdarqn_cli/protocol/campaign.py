@@ -223,7 +223,8 @@ class Campaign:
     def fork(cls, parent: str | Path, from_day: int, path: str | Path, overrides: list[str] | None = None,
              ablation: Any = None) -> Campaign:
         """A new campaign sharing days 1..from_day-1 of `parent` (referenced by relative symlinks, never
-        copied) and differing from `from_day` on by `overrides`.
+        copied) and differing from `from_day` on by `overrides`. `from_day` may be the day after the parent's
+        last: the fork then extends a finished campaign (its `days` raised by an override, `--set days=N`).
 
         Honest fingerprints: the shared stages keep the parent's DONE records, so the fork's later stages
         chain to them; the fork freezes a snapshot of those fingerprints and refuses to open if the parent's
@@ -232,9 +233,9 @@ class Campaign:
         from mdarqn_cli.config import Ablation, apply_ablation, parse_override, set_dotted
 
         src = cls.open(parent, check_code=False)
-        if not 2 <= from_day <= src.cfg.days:
-            raise UserError(f"--from-day {from_day}: expected 2..{src.cfg.days} (day 1 shares nothing: "
-                            f"use `campaign new`)")
+        if not 2 <= from_day <= src.cfg.days + 1:
+            raise UserError(f"--from-day {from_day}: expected 2..{src.cfg.days + 1} (day 1 shares nothing: "
+                            f"use `campaign new`; {src.cfg.days + 1}, the day after the parent's last, extends it)")
         missing = [d for d in range(1, from_day) if not src.day_done(d)]
         if missing:
             raise UserError(f"{src.run.root}: days {missing} are not done; a fork shares only finished days")
@@ -243,7 +244,8 @@ class Campaign:
             set_dotted(data, *parse_override(text))
         cfg = from_dict(apply_ablation(data, ablation or Ablation()))
         if cfg.days < from_day:
-            raise UserError(f"the fork has {cfg.days} days; --from-day {from_day} leaves it nothing to run")
+            raise UserError(f"the fork has {cfg.days} days; --from-day {from_day} leaves it nothing to run "
+                            f"(give it more: --set days={from_day})")
         shared = {}
         for d in range(1, from_day):
             for s in STAGES:
