@@ -7,6 +7,7 @@ A table is built from run records only; the page writer turns it into HTML and M
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -147,23 +148,26 @@ def learning_table(run: RunData) -> Table:
     return Table("Learning per day", cols, rows, note)
 
 
+def per_evaluated_day(run: RunData, n_cols: int, cells: Callable[[dict[str, Any]], list[str]]) -> list[list[str]]:
+    """One row per day: the day, then `cells(evaluate/metrics.json)`, or the evaluate stage's state (pending, in
+    progress, ...) where it is not done."""
+    return [[str(rec.day), *cells(rec.evaluate)] if rec.evaluate is not None
+            else [str(rec.day), rec.states["evaluate"], *[""] * (n_cols - 2)] for rec in run.days]
+
+
 def evaluation_table(run: RunData) -> Table:
     """Per day: Table I metrics of the fused greedy action (and each stream), and the live handshake ratio."""
     cols = ["Day", "Accuracy", "TPR", "FPR"] + [f"{m} accuracy" for m in run.streams] + [
         "Handshake ratio", "Handshakes (success/attempts)"]
-    rows = []
-    for rec in run.days:
-        ev = rec.evaluate
-        if ev is None:
-            rows.append([str(rec.day), rec.states["evaluate"], *[""] * (len(cols) - 2)])
-            continue
-        fused = ev.get("test", {}).get("fused", {})
-        live = ev.get("live", {})
-        row = [str(rec.day), fmt(fused.get("accuracy")), fmt(fused.get("tpr")), fmt(fused.get("fpr"))]
-        row += [fmt(ev.get("test", {}).get(m, {}).get("accuracy")) for m in run.streams]
-        row += [fmt(live.get("handshake_ratio")),
+
+    def cells(ev: dict[str, Any]) -> list[str]:
+        fused, live = ev.get("test", {}).get("fused", {}), ev.get("live", {})
+        return [fmt(fused.get("accuracy")), fmt(fused.get("tpr")), fmt(fused.get("fpr")),
+                *[fmt(ev.get("test", {}).get(m, {}).get("accuracy")) for m in run.streams],
+                fmt(live.get("handshake_ratio")),
                 f"{live.get('handshake_success', 0)}/{live.get('handshake_attempts', 0)}"]
-        rows.append(row)
+
+    rows = per_evaluated_day(run, len(cols), cells)
     note = ("On the held-out test set with the oracle's labels (paper VI): accuracy = share of steps whose "
             "greedy fused action is socially acceptable; TPR = handshake chosen / steps where handshake is "
             "acceptable; FPR = handshake chosen / steps where it is not. Handshake ratio = successful / "
@@ -176,17 +180,12 @@ def ranking_table(run: RunData) -> Table:
     acceptable, whether or not the greedy policy offers a hand (`evaluation.metrics.handshake_ranking`)."""
     names = [*run.streams, "fused"] if len(run.streams) > 1 else list(run.streams)
     cols = ["Day"] + [f"{m} {c}" for m in names for c in ("AUC", "margin (acceptable)", "margin (other)")]
-    rows = []
-    for rec in run.days:
-        ev = rec.evaluate
-        if ev is None:
-            rows.append([str(rec.day), rec.states["evaluate"], *[""] * (len(cols) - 2)])
-            continue
-        row = [str(rec.day)]
-        for m in names:
-            rk = (ev.get("test", {}).get(m) or {}).get("handshake_ranking") or {}
-            row += [fmt(rk.get("auc")), fmt(rk.get("margin_acceptable")), fmt(rk.get("margin_other"))]
-        rows.append(row)
+
+    def cells(ev: dict[str, Any]) -> list[str]:
+        ranks = [(ev.get("test", {}).get(m) or {}).get("handshake_ranking") or {} for m in names]
+        return [fmt(rk.get(k)) for rk in ranks for k in ("auc", "margin_acceptable", "margin_other")]
+
+    rows = per_evaluated_day(run, len(cols), cells)
     note = ("AUC: the probability that a random test step where a handshake is acceptable has a larger margin "
             "Q(s, S) - max of the other Q-values than a random step where it is not (0.5: blind to the cue; 1: "
             "perfectly ranked); margins: their medians over the two kinds of steps. The greedy action is the "
