@@ -38,7 +38,7 @@ def handshake_ratio(successes: int, attempts: int) -> float | None:
     return successes / attempts if attempts else None
 
 
-def handshake_auc(q: np.ndarray, acceptable: list[list[int]]) -> float | None:
+def handshake_auc(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> float | None:
     """Rank AUC of Q(s, handshake) - max_{a != handshake} Q(s, a) for handshake-acceptable steps; None when
     either class is empty. Ties count one half (the Mann-Whitney statistic)."""
     margin = handshake_margin(q)
@@ -79,8 +79,8 @@ def handshake_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dic
     q = np.asarray(q, dtype=np.float64)
     if q.shape[0] != len(acceptable):
         raise ValueError("q and acceptable differ in length")
-    margin = handshake_margin(q) if q.shape[0] else np.zeros(0)
+    margin = handshake_margin(q)
     pos = np.array([HANDSHAKE in set(a) for a in acceptable], dtype=bool)
-    return {"auc": handshake_auc(q, [list(a) for a in acceptable]) if q.shape[0] else None,
+    return {"auc": handshake_auc(q, acceptable),
             "margin_acceptable": float(np.median(margin[pos])) if pos.any() else None,
             "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None}

@@ -43,7 +43,6 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     cfg = ctx.cfg
     reader = InteractionLogReader(ctx.input("testset") / LOG)
     n, bs = len(reader), cfg.evaluate.batch
-    chosen: dict[str, list[int]] = {"fused": []}
     q_by: dict[str, list[np.ndarray]] = {"fused": []}
     att_last = []
     with ctx.progress(f"day {ctx.day} evaluate", total=n) as bar:
@@ -53,9 +52,7 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             fused, per, att = agent.q_values(obs, depth_max_mm=cfg.depth_max_mm)
             fused = np.asarray(fused)
             q_by["fused"].append(fused)
-            chosen["fused"].extend(int(a) for a in fused.argmax(1))
             for m, q in per.items():
-                chosen.setdefault(m, []).extend(int(a) for a in np.asarray(q).argmax(1))
                 q_by.setdefault(m, []).append(np.asarray(q))
             a = steering_maps(att, cfg.steering.stream)
             if a is not None:
@@ -63,11 +60,11 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             bar.advance(len(idx))
     records = reader.records()
     acceptable = [list(r["oracle"]["acceptable"]) for r in records]
-    metrics = {k: table1_metrics(v, acceptable) for k, v in chosen.items()}
-    for k, qs in q_by.items():
-        metrics[k]["handshake_ranking"] = handshake_ranking(np.concatenate(qs) if qs else np.zeros((0, 4)),
-                                                            acceptable)
-    q = np.concatenate(q_by["fused"]) if q_by["fused"] else np.zeros((0, 4))
+    q_all = {k: np.concatenate(qs) if qs else np.zeros((0, 4)) for k, qs in q_by.items()}
+    chosen = {k: [int(a) for a in q.argmax(1)] for k, q in q_all.items()}
+    metrics = {k: {**table1_metrics(chosen[k], acceptable), "handshake_ranking": handshake_ranking(q, acceptable)}
+               for k, q in q_all.items()}
+    q = q_all["fused"]
     panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
     return metrics, panels
 
