@@ -1,5 +1,7 @@
 """`mdarqn env dqn-probe` (issue 11): the handshake AUC and ranking (which the evaluate stage also reports) and
-the day-1 rewards by hand, its CLI's refusals, and (slow) a small real run through the CLI."""
+the day-1 rewards by hand; its augmentation cut by hand from whole frames, its initialisations against the
+campaign's own day-1 networks, its mean over initialisations by hand; its CLI's refusals, and (slow) a small real
+run through the CLI."""
 
 from __future__ import annotations
 
@@ -11,9 +13,10 @@ import sys
 import numpy as np
 import pytest
 
-from mdarqn_cli.evaluation.dqn_probe import day_one_rewards
+from mdarqn_cli.config import resolve
+from mdarqn_cli.evaluation.dqn_probe import day_one_rewards, init_seeds, mean_curve, plan_inputs, training_plan
 from mdarqn_cli.evaluation.metrics import handshake_auc, handshake_ranking
-from mdarqn_cli.evaluation.probe import ProbeData
+from mdarqn_cli.evaluation.probe import ProbeData, inputs
 
 S = 3  # handshake
 
@@ -54,11 +57,81 @@ def test_day_one_rewards_follow_the_paper():
     assert day_one_rewards(data, 1.0).tolist() == [1.0, -1.0, 0.0, 0.0]
 
 
+def whole_frames(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Random whole 240x320 frames, 8 per step, as the simulator's observations carry them."""
+    rng = np.random.default_rng(seed)
+    return {"gray": rng.integers(0, 256, (n, 8, 240, 320), dtype=np.uint8),
+            "depth": rng.integers(0, 6000, (n, 8, 240, 320), dtype=np.uint16)}
+
+
+def test_the_probe_augments_its_steps_as_the_campaign_does():
+    n = 3
+    frames = whole_frames(n)
+    plan = training_plan(resolve("paper"), n, np.random.default_rng(5))
+    # paper V-E: two rows per step, a random crop and a mirrored random crop, boxes inside the frame
+    assert plan.step.tolist() == [0, 0, 1, 1, 2, 2] and plan.mirror.tolist() == [False, True] * 3
+    assert plan.x0.max() <= 320 - 198 and plan.y0.max() <= 240 - 198
+    x = plan_inputs(frames["gray"], "gray", plan, np.array([2, 3])).numpy()
+    for b, row in enumerate((2, 3)):
+        x0, y0 = int(plan.x0[row]), int(plan.y0[row])
+        crop = frames["gray"][1][:, y0:y0 + 198, x0:x0 + 198].astype(np.float64) / 255
+        want = crop[..., ::-1] if row == 3 else crop
+        np.testing.assert_allclose(x[b], want, rtol=0, atol=1e-7)
+    # depth: millimetres clipped at 4 m (the default depth_max_mm) and scaled to [0, 1]
+    d = plan_inputs(frames["depth"], "depth", plan, np.array([0])).numpy()[0]
+    x0, y0 = int(plan.x0[0]), int(plan.y0[0])
+    np.testing.assert_allclose(d, np.minimum(frames["depth"][0][:, y0:y0 + 198, x0:x0 + 198], 4000) / 4000,
+                               rtol=0, atol=1e-7)
+    # without the mirror: the same two random crops per step, neither mirrored
+    plain = training_plan(resolve("paper", overrides=["augment.mirror=false"]), n, np.random.default_rng(5))
+    assert not plain.mirror.any() and plain.x0.tolist() == plan.x0.tolist()
+    # without augmentation: one row per step, the centre crop the agent acts on and the probe tests on
+    centre = training_plan(resolve("paper", overrides=["augment.enabled=false"]), n, np.random.default_rng(5))
+    assert centre.step.tolist() == [0, 1, 2]
+    cropped = frames["depth"][:, :, 21:21 + 198, 61:61 + 198]
+    np.testing.assert_array_equal(plan_inputs(frames["depth"], "depth", centre, np.arange(n)).numpy(),
+                                  inputs(cropped, "depth", np.arange(n)).numpy())
+
+
+@pytest.mark.parametrize("init", [0, 1])
+def test_initialisation_k_is_the_day_one_network_of_campaign_seed_k(init):
+    import torch
+
+    from mdarqn_cli.agent.networks import make_stream
+    from mdarqn_cli.protocol.stages.common import build_agent
+
+    agent = build_agent(resolve("paper", overrides=[f"seed={init}"]))
+    for stream in ("gray", "depth"):
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(init_seeds(0, 0, init, stream)[0])
+            net = make_stream("mdarqn")
+        campaign = agent.learners[stream].online.state_dict()
+        for k, v in net.state_dict().items():
+            assert torch.equal(v, campaign[k]), (stream, k)
+
+
+def test_mean_over_initialisations_by_hand():
+    a = [{"updates": 10, "handshake_auc": 0.5, "accuracy": 0.25, "tpr": 0.0, "fpr": None, "greedy_actions": [1]},
+         {"updates": 20, "handshake_auc": 0.75, "accuracy": 0.5, "tpr": 0.5, "fpr": 0.0, "greedy_actions": [1]}]
+    b = [{"updates": 10, "handshake_auc": 0.75, "accuracy": 0.5, "tpr": 1.0, "fpr": 0.5, "greedy_actions": [1]},
+         {"updates": 20, "handshake_auc": 0.875, "accuracy": 0.75, "tpr": 0.0, "fpr": 0.25, "greedy_actions": [1]}]
+    m = mean_curve([a, b])
+    assert [p["updates"] for p in m] == [10, 20]
+    assert m[0]["handshake_auc"] == 0.625 and m[0]["handshake_auc_range"] == [0.5, 0.75]
+    assert m[0]["fpr"] is None and m[0]["fpr_range"] is None  # one initialisation had no negatives scored
+    assert m[1] | {"per_init": None} == {"updates": 20, "handshake_auc": 0.8125, "handshake_auc_range": [0.75, 0.875],
+                                          "accuracy": 0.625, "accuracy_range": [0.5, 0.75], "tpr": 0.25,
+                                          "tpr_range": [0.0, 0.5], "fpr": 0.125, "fpr_range": [0.0, 0.25],
+                                          "per_init": None}
+    assert m[1]["per_init"] == [a[1], b[1]]
+
+
 def mdarqn(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], capture_output=True, text=True)
 
 
 @pytest.mark.parametrize("args, words", [(["--stream", "sonar"], "--stream"), (["--updates", "0"], "need"),
+                                         (["--inits", "0"], "--inits"),
                                          (["-c", "paper", "-c", "no-such-config"], "no-such-config")])
 def test_bad_input_is_one_line_and_exit_2(args, words):
     p = mdarqn("env", "dqn-probe", *args)
@@ -71,7 +144,7 @@ def test_bad_input_is_one_line_and_exit_2(args, words):
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1", reason="renders and trains (about 30 s): MDARQN_SLOW=1")
 def test_a_small_run_compares_two_learners_on_the_same_steps():
     p = mdarqn("env", "dqn-probe", "-c", "paper", "-c", "paper-sim", "--steps", "50", "--test-steps", "25",
-               "--updates", "2", "--every", "1", "--json")
+               "--updates", "2", "--every", "1", "--inits", "2", "--json")
     assert p.returncode == 0, p.stderr
     reports = json.loads(p.stdout)
     assert [r["config"] for r in reports] == ["paper", "paper-sim"]
@@ -79,8 +152,14 @@ def test_a_small_run_compares_two_learners_on_the_same_steps():
     assert [r["failure_penalty"] for r in reports] == [0.1, 1.0]
     for r in reports:
         assert [c["updates"] for c in r["curve"]] == [1, 2]
-        assert r["train_steps"] == 50 and r["test_steps"] == 25
-        assert sum(r["greedy_actions"]) == 25 and 0 <= r["handshake_auc"] <= 1
+        assert r["train_steps"] == 50 and r["test_steps"] == 25 and r["inits"] == 2 and r["mirror"] is True
+        for c in r["curve"]:
+            per = c["per_init"]
+            assert len(per) == 2 and all(sum(p["greedy_actions"]) == 25 for p in per)
+            aucs = [p["handshake_auc"] for p in per]
+            assert c["handshake_auc"] == pytest.approx(sum(aucs) / 2) and c["handshake_auc_range"] == sorted(aucs)
+        # two initialisations are two networks: their scores differ somewhere (AUC over 25 steps)
+        assert len({p["handshake_auc"] for c in r["curve"] for p in c["per_init"]}) > 1
     # the same gathered steps: the same successes and the same best constant for both
     assert reports[0]["train_handshake_successes"] == reports[1]["train_handshake_successes"]
     assert reports[0]["best_constant_accuracy"] == reports[1]["best_constant_accuracy"]

@@ -182,13 +182,18 @@ def dqn_probe(
     every: int = typer.Option(100, "--every", metavar="N", help="Score the held-out steps every N updates."),
     stream: str = typer.Option("depth", "--stream", metavar="NAME", help="Which modality's stream: gray or depth."),
     seed: int = typer.Option(0, "--seed", metavar="SEED", help="Which training and held-out seeds."),
+    inits: int = typer.Option(1, "--inits", metavar="K",
+                              help="Initialisations to train on the same steps (the campaign seed's and the next "
+                                   "K-1); the figures are their mean, with the range beside."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON (a list, one report per config)."),
     quiet: bool = QuietOption,
 ) -> None:
     """Does a campaign's DQN learner start to tell states apart on day 1? Gathers day-1 steps (uniform actions,
-    the world's real handshake outcomes), trains one stream with the config's own optimiser, penalty and loss
-    (gamma 0) and prints, every N updates, the held-out handshake AUC (0.5 blind, 1 separated) beside the greedy
-    policy's accuracy, TPR and FPR and the best constant action."""
+    the world's real handshake outcomes), augments them as the config's campaign would (random crops, the
+    mirror), trains one stream with the config's own optimiser, penalty and loss (gamma 0) and prints, every N
+    updates, the held-out handshake AUC (0.5 blind, 1 separated) beside the greedy policy's accuracy, TPR and
+    FPR and the best constant action. One initialisation is one draw of luck: --inits 3 says how much of a
+    difference is the configs'."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.constants import MODALITIES
     from mdarqn_cli.errors import UserError
@@ -197,19 +202,20 @@ def dqn_probe(
 
     if stream not in MODALITIES:
         raise UserError(f"--stream: expected one of {', '.join(MODALITIES)}, got {stream!r}")
-    if steps < 50 or test_steps < 1 or updates < 1 or every < 1:
-        raise UserError(f"need --steps >= 50, --test-steps, --updates, --every >= 1 (got {steps}, {test_steps}, "
-                        f"{updates}, {every})")
+    if steps < 50 or test_steps < 1 or updates < 1 or every < 1 or inits < 1:
+        raise UserError(f"need --steps >= 50, --test-steps, --updates, --every, --inits >= 1 (got {steps}, "
+                        f"{test_steps}, {updates}, {every}, {inits})")
     cfgs = [(c, resolve(c, overrides=overrides)) for c in configs]
     sims = {repr(sorted(dict(cfg.env.sim).items())) for _, cfg in cfgs}
     if len(sims) > 1:
         raise UserError("--config: the configs simulate different worlds; compare learners on one world")
     progress = RichProgress(quiet or as_json)
-    train, test = day_one_data(dict(cfgs[0][1].env.sim), steps, test_steps, seed=seed, progress=progress)
+    train, test = day_one_data(dict(cfgs[0][1].env.sim), steps, test_steps, seed=seed, stream=stream,
+                               progress=progress)
     reports = []
     for name, cfg in cfgs:
-        r = {"config": name, **run(cfg, updates=updates, every=every, stream=stream, seed=seed, data=(train, test),
-                                    progress=progress)}
+        r = {"config": name, **run(cfg, updates=updates, every=every, stream=stream, seed=seed, inits=inits,
+                                    data=(train, test), progress=progress)}
         reports.append(r)
         if quiet:
             emit(r, True)
@@ -219,13 +225,18 @@ def dqn_probe(
         typer.echo(f"{stream} stream, {len(train.best)} day-1 steps ({reports[0]['train_handshake_successes']} "
                    f"successful handshakes), {len(test.best)} held-out; best constant "
                    f"{_v(reports[0]['best_constant_accuracy'])}")
-        typer.echo(f"{'config':<28}{'updates':>7}{'AUC':>6}{'acc':>6}{'TPR':>6}{'FPR':>6}  greedy W/L/V/S")
+        if inits > 1:
+            typer.echo(f"mean over {inits} initialisations; the last column is the AUC's range (each one: --json)")
+        typer.echo(f"{'config':<28}{'updates':>7}{'AUC':>6}{'acc':>6}{'TPR':>6}{'FPR':>6}  "
+                   f"{'greedy W/L/V/S' if inits == 1 else 'AUC range'}")
         for r in reports:
             name = r["config"].removeprefix("ablations/")
             name = name if len(name) <= 27 else "…" + name[-26:]  # the end tells ablations apart
             for c in r["curve"]:
+                tail = ("/".join(map(str, c["greedy_actions"])) if inits == 1
+                        else "-".join(_v(v) for v in c["handshake_auc_range"] or [None]))
                 typer.echo(f"{name:<28}{c['updates']:>7}{_v(c['handshake_auc']):>6}{_v(c['accuracy']):>6}"
-                           f"{_v(c['tpr']):>6}{_v(c['fpr']):>6}  {'/'.join(map(str, c['greedy_actions']))}")
+                           f"{_v(c['tpr']):>6}{_v(c['fpr']):>6}  {tail}")
 
 
 @app.command("speed")

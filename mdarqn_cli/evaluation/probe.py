@@ -49,9 +49,9 @@ TRAIN_BASE = 700_000
 
 @dataclass(frozen=True)
 class ProbeData:
-    """Centre crops of gathered steps with the oracle's labels."""
+    """Frames of gathered steps (centre crops, or whole frames: `gather(full=True)`) with the oracle's labels."""
 
-    frames: dict[str, np.ndarray]  # modality -> [N, 8, 198, 198] (uint8 grey, uint16 depth mm)
+    frames: dict[str, np.ndarray]  # modality -> [N, 8, 198, 198] or [N, 8, 240, 320] (uint8 grey, uint16 depth mm)
     best: np.ndarray  # [N] int64
     acceptable: list[list[int]]
     action: np.ndarray | None = None  # [N] int64: the behaviour's action at each step
@@ -59,16 +59,19 @@ class ProbeData:
     rule: np.ndarray | None = None  # [N] int64: which of task.py's rules (1-6) decided the label
 
 
-def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str) -> str:
-    """One worker's part: `episode` steps per seed; writes an .npz of crops and labels, returns its path."""
+def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str,
+                 full: bool = False, modalities: tuple[str, ...] = MODALITIES) -> str:
+    """One worker's part: `episode` steps per seed; writes an .npz of frames and labels, returns its path.
+    Frames are the centre crops the agent acts on, or with `full` the whole 240x320 frames (for random crops)."""
+    from mdarqn_cli.constants import HEIGHT, WIDTH
     from mdarqn_cli.data.augment import centre_box
     from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv
 
-    x0, y0 = centre_box()
+    x0, y0 = (0, 0) if full else centre_box()
+    h, w = (HEIGHT, WIDTH) if full else (CROP, CROP)
     env = SocialInteractionEnv(SimConfig.from_dict(sim))
     n = len(seeds) * episode
-    gray = np.empty((n, FRAMES, CROP, CROP), np.uint8)
-    depth = np.empty((n, FRAMES, CROP, CROP), np.uint16)
+    frames = {m: np.empty((n, FRAMES, h, w), np.uint8 if m == "gray" else np.uint16) for m in modalities}
     best = np.empty(n, np.int64)
     acc = np.zeros((n, N_ACTIONS), bool)
     action = np.empty(n, np.int64)
@@ -80,8 +83,8 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
             rng = np.random.default_rng(seed)
             obs, info = env.reset(seed=int(seed))
             for _ in range(episode):
-                gray[k] = obs["gray"][:, y0:y0 + CROP, x0:x0 + CROP]
-                depth[k] = obs["depth"][:, y0:y0 + CROP, x0:x0 + CROP]
+                for m in modalities:
+                    frames[m][k] = obs[m][:, y0:y0 + h, x0:x0 + w]
                 best[k], rule[k] = info["oracle"]["best"], info["rule"]
                 acc[k, info["oracle"]["acceptable"]] = True
                 a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
@@ -92,28 +95,29 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
                     obs, info = env.reset()
     finally:
         env.close()
-    np.savez(out, gray=gray, depth=depth, best=best, acc=acc, action=action, success=success, rule=rule)
+    np.savez(out, best=best, acc=acc, action=action, success=success, rule=rule, **frames)
     return out
 
 
 def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: dict | None = None,
-           workers: int = 2, advance: Callable[[int], None] | None = None) -> ProbeData:
-    """Steps from `seeds` (`episode` each), rendered in `workers` spawned processes (FACTS.md: spawn)."""
+           workers: int = 2, advance: Callable[[int], None] | None = None, full: bool = False,
+           modalities: tuple[str, ...] = MODALITIES) -> ProbeData:
+    """Steps from `seeds` (`episode` each), rendered in `workers` spawned processes (FACTS.md: spawn): the
+    frames of `modalities`, centre-cropped, or with `full` whole (`_gather_part`)."""
     import multiprocessing as mp
 
     parts = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
     with tempfile.TemporaryDirectory(prefix="mdarqn-probe-") as tmp:
         paths = [str(Path(tmp) / f"part{i}.npz") for i in range(len(parts))]
         with ProcessPoolExecutor(len(parts), mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_gather_part, p, episode, oracle_share, sim, path)
+            futures = [pool.submit(_gather_part, p, episode, oracle_share, sim, path, full, tuple(modalities))
                        for p, path in zip(parts, paths, strict=True)]
             for f, p in zip(futures, parts, strict=True):
                 f.result()
                 if advance:
                     advance(len(p) * episode)
         loaded = [np.load(p) for p in paths]
-        frames = {"gray": np.concatenate([z["gray"] for z in loaded]),
-                  "depth": np.concatenate([z["depth"] for z in loaded])}
+        frames = {m: np.concatenate([z[m] for z in loaded]) for m in modalities}
         best = np.concatenate([z["best"] for z in loaded])
         acc = np.concatenate([z["acc"] for z in loaded])
         action = np.concatenate([z["action"] for z in loaded])
