@@ -97,6 +97,10 @@ class AugmentConfig:
     #: False: a named deviation (issue 11), the second variant is not mirrored (two random crops). A simulated
     #: person holds out the right hand; its mirror image is a left hand no test step shows (README, probe).
     mirror: bool = True
+    #: N: a named deviation (issue 11), every crop box within N pixels of the centre crop's on both axes; None:
+    #: the paper's box anywhere in the 320x240 frame (up to 61 pixels from the centre crop). The labels and
+    #: rewards are the centre crop's (what the agent acted on), so a far box can leave out whom they are about.
+    max_shift: int | None = None
 
 
 @dataclass
@@ -290,6 +294,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(cfg.learn.grad_clip > 0, f"learn.grad_clip: expected > 0, got {cfg.learn.grad_clip}")
     need(not cfg.agent.feature_norm or cfg.agent.model == "mdarqn",
          "agent.feature_norm: only for model mdarqn (the MDQN stream has no per-location feature vectors)")
+    need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,
+         f"augment.max_shift: expected >= 0 pixels (or null: anywhere in the frame), got {cfg.augment.max_shift}")
     need(cfg.learn.target_sync_every >= 0,
          f"learn.target_sync_every: expected >= 0 (0: once a day), got {cfg.learn.target_sync_every}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):

@@ -79,6 +79,30 @@ def test_the_mirror_key_leaves_the_papers_augment_fingerprint():
     assert config_slice(resolve(None, overrides=["augment.mirror=false"]), 1)["mirror"] is False
 
 
+def test_max_shift_keeps_every_box_near_the_centre_crop():
+    """`augment.max_shift: N` (issue 11's deviation): boxes within N pixels of the centre crop's (61, 21) on both
+    axes, clipped to the frame (vertically the frame leaves only 21 either way), every offset in range drawn."""
+    plan = make_plan(np.arange(2000), augment=True, rng=np.random.default_rng(4), max_shift=10)
+    assert plan.x0.min() == 51 and plan.x0.max() == 71 and plan.y0.min() == 11 and plan.y0.max() == 31
+    assert len(set(plan.x0.tolist())) == 21 and np.array_equal(plan.mirror, np.tile([False, True], 2000))
+    wide = make_plan(np.arange(2000), augment=True, rng=np.random.default_rng(4), max_shift=30)
+    assert (wide.x0.min(), wide.x0.max(), wide.y0.min(), wide.y0.max()) == (31, 91, 0, 42)
+    still = make_plan(np.arange(5), augment=True, rng=np.random.default_rng(4), max_shift=0)
+    assert set(still.x0) == {61} and set(still.y0) == {21}  # no shift: the centre crop and its mirror
+    with pytest.raises(ValueError):
+        make_plan(np.arange(5), augment=True, rng=np.random.default_rng(4), max_shift=-1)
+
+
+def test_the_max_shift_key_leaves_the_papers_fingerprint_and_is_validated():
+    from mdarqn_cli.config import ConfigError, resolve
+    from mdarqn_cli.protocol.stages.augment import config_slice
+
+    assert "max_shift" not in config_slice(resolve(None), 1)
+    assert config_slice(resolve(None, overrides=["augment.max_shift=12"]), 1)["max_shift"] == 12
+    with pytest.raises(ConfigError, match="max_shift"):
+        resolve(None, overrides=["augment.max_shift=-3"])
+
+
 def test_no_augmentation_is_one_centre_crop():
     plan = make_plan([3, 4, 5], augment=False, rng=np.random.default_rng(2))
     assert list(plan.step) == [3, 4, 5]

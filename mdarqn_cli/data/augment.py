@@ -65,12 +65,17 @@ def centre_box() -> tuple[int, int]:
 
 
 def make_plan(steps: np.ndarray | list[int], augment: bool, rng: np.random.Generator,
-              mirror: bool = True) -> AugmentationPlan:
+              mirror: bool = True, max_shift: int | None = None) -> AugmentationPlan:
     """The plan for the given source experiences (paper V-E).
 
     With `augment`, each step yields two rows, in this order: a random crop, then a mirrored random crop
     (each with its own uniformly drawn box). Without, one centre-cropped row per step. `mirror=False` (a
     named deviation, `augment.mirror`) leaves the second crop unmirrored: the same boxes, drawn alike.
+
+    `max_shift` N (a named deviation, `augment.max_shift`; None: the paper's box anywhere in the frame, up to
+    61 pixels left or right of the centre crop and 21 up or down) draws each box within N pixels of the
+    centre crop's on both axes (and inside the frame). The labels and rewards are those of the centre crop the
+    agent acted on; a box far from it can leave out the person they are about, or show one it did not see.
     """
     steps = np.asarray(steps, dtype=np.int64)
     n = steps.shape[0]
@@ -78,8 +83,16 @@ def make_plan(steps: np.ndarray | list[int], augment: bool, rng: np.random.Gener
         cx, cy = centre_box()
         return AugmentationPlan(step=steps.copy(), x0=np.full(n, cx, np.int64), y0=np.full(n, cy, np.int64),
                                 mirror=np.zeros(n, bool))
-    x0 = rng.integers(0, WIDTH - CROP + 1, size=(n, 2), dtype=np.int64)
-    y0 = rng.integers(0, HEIGHT - CROP + 1, size=(n, 2), dtype=np.int64)
+    if max_shift is None:
+        x0 = rng.integers(0, WIDTH - CROP + 1, size=(n, 2), dtype=np.int64)
+        y0 = rng.integers(0, HEIGHT - CROP + 1, size=(n, 2), dtype=np.int64)
+    else:
+        if max_shift < 0:
+            raise ValueError(f"max_shift must be >= 0, got {max_shift}")
+        cx, cy = centre_box()
+        x0 = rng.integers(max(0, cx - max_shift), min(WIDTH - CROP, cx + max_shift) + 1, size=(n, 2), dtype=np.int64)
+        y0 = rng.integers(max(0, cy - max_shift), min(HEIGHT - CROP, cy + max_shift) + 1, size=(n, 2),
+                          dtype=np.int64)
     flags = np.tile(np.array([False, bool(mirror)]), (n, 1))
     return AugmentationPlan(step=np.repeat(steps, 2), x0=x0.reshape(-1), y0=y0.reshape(-1),
                             mirror=flags.reshape(-1))

@@ -82,7 +82,8 @@ def day_one_data(sim: dict, train_steps: int, test_steps: int, *, seed: int = 0,
 def training_plan(cfg: Any, n: int, rng: np.random.Generator) -> AugmentationPlan:
     """The campaign's augmentation of `n` day-1 steps (paper V-E; `augment.enabled`, `augment.mirror`): two
     random crops per step, the second mirrored, or one centre crop per step without augmentation."""
-    return make_plan(np.arange(n), bool(cfg.augment.enabled), rng, mirror=bool(cfg.augment.mirror))
+    return make_plan(np.arange(n), bool(cfg.augment.enabled), rng, mirror=bool(cfg.augment.mirror),
+                     max_shift=cfg.augment.max_shift)
 
 
 def plan_inputs(frames: np.ndarray, stream: str, plan: AugmentationPlan, rows: np.ndarray) -> Any:
@@ -188,6 +189,7 @@ def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updat
             "stream": stream, "optimizer": cfg.learn.optimizer, "lr": cfg.learn.lr,
             "loss_steps": cfg.agent.loss_steps, "failure_penalty": cfg.reward.failure_penalty,
             "augment": bool(cfg.augment.enabled), "mirror": bool(cfg.augment.enabled and cfg.augment.mirror),
+            "max_shift": cfg.augment.max_shift if cfg.augment.enabled else None,
             "minibatch": cfg.learn.minibatch, "precision": precision, "train_steps": len(train.best),
             "train_handshake_successes": int((rewards > 0).sum()), "test_steps": len(test.best),
             "seconds": round(time.monotonic() - t0, 1)}

@@ -46,6 +46,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append("loss on step 8 only")
     if run.get("augment.enabled", True) and not run.get("augment.mirror", True):
         out.append("augmentation without the mirror")
+    if run.get("augment.enabled", True) and run.get("augment.max_shift") is not None:
+        out.append(f"crops within {run.get('augment.max_shift')} px of the centre")
     if run.get("learn.target_sync_every", 0):
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
     if run.get("agent.feature_norm", False):

@@ -1,7 +1,8 @@
 """Stage `augment`: the day's augmentation plan (paper V-E; DESIGN.md section 4).
 
 Two variants per experience (random crop; mirrored random crop; with `augment.mirror: false`, a named
-deviation, two random crops) or, with `augment.enabled: false`, one centre crop. Only the plan is stored;
+deviation, two random crops) or, with `augment.enabled: false`, one centre crop. `augment.max_shift: N` (a
+named deviation) keeps every box within N pixels of the centre crop's. Only the plan is stored;
 the replay memory cuts the crops when it reads the frames.
 """
 
@@ -24,6 +25,8 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
     out = {"augment": cfg.augment.enabled, "seed": cfg.seed}
     if not cfg.augment.mirror:  # the paper's mirror leaves fingerprints from before the key as they were
         out["mirror"] = False
+    if cfg.augment.max_shift is not None:  # likewise the paper's boxes anywhere in the frame
+        out["max_shift"] = cfg.augment.max_shift
     return out
 
 
@@ -37,7 +40,7 @@ def run(ctx) -> dict[str, Any]:
 
     n = len(InteractionLogReader(ctx.input("collect") / LOG))
     plan = make_plan(np.arange(n), ctx.cfg.augment.enabled, rng_for(ctx.cfg.seed, ctx.day, NAME),
-                     mirror=ctx.cfg.augment.mirror)
+                     mirror=ctx.cfg.augment.mirror, max_shift=ctx.cfg.augment.max_shift)
     plan.validate(n_steps=n)
     plan.save(ctx.work / PLAN)
     return {"experiences": n, "variants": len(plan), "mirrored": int(plan.mirror.sum())}
