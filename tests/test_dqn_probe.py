@@ -93,6 +93,15 @@ def test_the_probe_augments_its_steps_as_the_campaign_does():
                                   inputs(cropped, "depth", np.arange(n)).numpy())
 
 
+def test_crops_are_refused_as_training_steps():
+    from mdarqn_cli.evaluation.dqn_probe import dqn_probe
+
+    crops = ProbeData(frames={"depth": np.zeros((4, 8, 198, 198), np.uint16)}, best=np.zeros(4, np.int64),
+                      acceptable=[[0]] * 4, action=np.zeros(4, np.int64), success=np.zeros(4, bool))
+    with pytest.raises(ValueError, match="whole frames"):
+        dqn_probe(resolve("paper"), data=(crops, crops), updates=1, every=1)
+
+
 @pytest.mark.parametrize("init", [0, 1])
 def test_initialisation_k_is_the_day_one_network_of_campaign_seed_k(init):
     import torch

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, HANDSHAKE, MODALITIES, N_ACTIONS
+from mdarqn_cli.constants import DEFAULT_DEPTH_MAX_MM, HANDSHAKE, HEIGHT, MODALITIES, N_ACTIONS, WIDTH
 from mdarqn_cli.data.augment import AugmentationPlan, crop_batch, make_plan, to_network_input
 from mdarqn_cli.evaluation.metrics import handshake_auc
 from mdarqn_cli.evaluation.probe import TRAIN_BASE, ProbeData, gather, inputs, scores
@@ -177,6 +177,8 @@ def dqn_probe(cfg: Any, *, train_steps: int = 1500, test_steps: int = 300, updat
     train, test = data if data is not None else day_one_data(dict(cfg.env.sim), train_steps, test_steps, seed=seed,
                                                               episode=episode, workers=workers, stream=stream,
                                                               progress=progress)
+    if train.frames[stream].shape[-2:] != (HEIGHT, WIDTH):
+        raise ValueError("dqn_probe: the training steps must hold whole frames (day_one_data), not crops")
     bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
     rewards = day_one_rewards(train, cfg.reward.failure_penalty)
     precision = resolved_precision(cfg)
