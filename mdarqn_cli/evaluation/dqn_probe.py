@@ -80,8 +80,9 @@ def day_one_data(sim: dict, train_steps: int, test_steps: int, *, seed: int = 0,
 
 
 def training_plan(cfg: Any, n: int, rng: np.random.Generator) -> AugmentationPlan:
-    """The campaign's augmentation of `n` day-1 steps (paper V-E; `augment.enabled`, `augment.mirror`): two
-    random crops per step, the second mirrored, or one centre crop per step without augmentation."""
+    """The campaign's augmentation of `n` day-1 steps (paper V-E; `augment.enabled`, `augment.mirror`,
+    `augment.max_shift`): two random crops per step, the second mirrored, or one centre crop per step without
+    augmentation (`data.augment.make_plan`, as the augment stage calls it)."""
     return make_plan(np.arange(n), bool(cfg.augment.enabled), rng, mirror=bool(cfg.augment.mirror),
                      max_shift=cfg.augment.max_shift)
 
