@@ -567,3 +567,37 @@ def test_learning_verdict_against_the_best_constant_and_day_1(tmp_path):
     assert ("the handshake cue (the best stream's handshake AUC, 0.5 blind): 0.875 (depth) on day 3 against 0.625 "
             "(depth) on day 2, below the greedy threshold where a hand is held out (median margin -0.12).") in text
     assert learning_verdict(SimpleNamespace(root=tmp_path, days=[])) is None
+
+
+def test_learning_verdict_names_a_fusion_that_vetoes_a_stream(tmp_path):
+    """A stream alone offers a hand at 0.8 of the ready steps and the fused policy at none: the verdict says the
+    fusion vetoes it and names the other stream's AUC. Fused at 0.5 (over half of 0.8), a stream at 0.25 (under
+    `VETO_TPR`), or one stream only: no such clause. Only the last day that scored the streams counts."""
+    from types import SimpleNamespace
+
+    from mdarqn_cli.evaluation.baselines import test_set_baselines
+    from mdarqn_cli.report.summary import fusion_veto, learning_verdict
+
+    write_testset(tmp_path, [[0], [0, 1], [1, 2], [1]], 0.97)
+    base = test_set_baselines(tmp_path / "testset" / "testset.mcap")
+
+    def run(*days):
+        recs = []
+        for d, (fused_tpr, gray_tpr, depth_tpr) in enumerate(days, start=1):
+            test = {"fused": {"accuracy": 0.5, "actions": [2, 2, 0, 0], "tpr": fused_tpr}}
+            if gray_tpr is not None:
+                test["gray"] = {"tpr": gray_tpr, "fpr": 0.0, "handshake_ranking": {"auc": 0.45}}
+            if depth_tpr is not None:
+                test["depth"] = {"tpr": depth_tpr, "fpr": 0.25}
+            recs.append(SimpleNamespace(day=d, evaluate={"test": test}))
+        return SimpleNamespace(root=tmp_path, days=recs)
+
+    vetoed = run((0.5, 0.0, 0.5), (0.0, 0.0, 0.8))
+    clause = ("the fusion vetoes the depth stream's handshakes: on day 2 it alone offers a hand at 0.800 of the "
+              "ready steps (FPR 0.250), the fused policy at 0.000, outweighed by gray (handshake AUC 0.450)")
+    assert fusion_veto(vetoed) == clause
+    assert clause in learning_verdict(vetoed, base)
+    assert fusion_veto(run((0.0, 0.0, 0.8), (0.5, 0.0, 0.8))) is None  # the last day's fusion keeps over half
+    assert fusion_veto(run((0.0, 0.0, 0.25),)) is None
+    assert fusion_veto(run((0.0, None, 0.8),)) is None
+    assert fusion_veto(run((0.39, 0.0, 0.8),)) is not None and fusion_veto(run((0.4, 0.0, 0.8),)) is None

@@ -155,6 +155,9 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     cue = handshake_cue(run)
     if cue:
         detail.append(cue)
+    veto = fusion_veto(run)
+    if veto:
+        detail.append(veto)
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
             + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
@@ -184,6 +187,35 @@ def handshake_cue(run: RunData) -> str | None:
         text += ", below the greedy threshold where a hand is held out (median margin " \
                 f"{r1['margin_acceptable']:+.2f})"
     return text
+
+
+#: `fusion_veto`: a stream alone offers a hand at this share of the test set's handshake-acceptable steps at least,
+#: and the fused policy at under half its share.
+VETO_TPR = 0.3
+
+
+def fusion_veto(run: RunData) -> str | None:
+    """Whether the fusion throws away a stream's handshakes (DESIGN.md section 4's fusion, issue 11 item 2): on the
+    last evaluated day that scored the streams alone, one stream alone offers a hand at `VETO_TPR` or more of the
+    handshake-acceptable test steps and the fused greedy policy at under half as many. Names the other stream's
+    handshake AUC (0.5 blind), whose low handshake value outweighs it. None otherwise, or for a single stream."""
+    for rec in reversed(run.days):
+        test = (rec.evaluate or {}).get("test") or {}
+        fused = test.get("fused") or {}
+        streams = {m: v for m, v in test.items() if m != "fused" and v.get("tpr") is not None}
+        if fused.get("tpr") is None or len(streams) < 2:
+            continue
+        m = max(streams, key=lambda k: streams[k]["tpr"])
+        alone = streams[m]
+        if alone["tpr"] < VETO_TPR or fused["tpr"] >= 0.5 * alone["tpr"]:
+            return None
+        others = [f"{o} (handshake AUC {fmt(v['handshake_ranking']['auc'])})"
+                  if (v.get("handshake_ranking") or {}).get("auc") is not None else o
+                  for o, v in streams.items() if o != m]
+        return (f"the fusion vetoes the {m} stream's handshakes: on day {rec.day} it alone offers a hand at "
+                f"{fmt(alone['tpr'])} of the ready steps (FPR {fmt(alone.get('fpr'))}), the fused policy at "
+                f"{fmt(fused['tpr'])}, outweighed by {', '.join(others)}")
+    return None
 
 
 def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
