@@ -46,6 +46,11 @@ class AgentConfig:
     attention: bool = True
     streams: list[str] = field(default_factory=lambda: ["gray", "depth"])
     fusion: Literal["sum", "softmax", "minmax"] = "sum"
+    #: "equal": the paper's fusion, each stream's normalised Q weighted 1/2. "handshake_auc": a named deviation
+    #: (README "A blind stream's veto"): each stream weighted by how well its Q(s, handshake) told the memory's
+    #: successful handshakes from the failed ones at the end of its learn day, max(0, 2 AUC - 1)
+    #: (`agent.reliability`), so that a stream blind to the handshake cue does not veto the other's offers.
+    fusion_weights: Literal["equal", "handshake_auc"] = "equal"
     q_head_relu: bool = True
     loss_steps: Literal["all", "last"] = "all"
     #: False: the paper's network. True: a named deviation (issue 11, README "Does the agent learn?"): each

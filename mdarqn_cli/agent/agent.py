@@ -25,6 +25,10 @@ from mdarqn_cli.data.augment import centre_box, crop_batch, to_network_input
 from mdarqn_cli.seeding import int_seed_for
 
 WEIGHTS_FORMAT = "1"
+#: `agent.fusion_weights`: "equal" (the paper's 1/2 each) or "handshake_auc" (`agent.reliability`).
+FUSION_WEIGHTS: tuple[str, ...] = ("equal", "handshake_auc")
+#: The state key of the stream weights ([gray, depth] in MODALITIES order), present once they are set.
+STREAM_WEIGHTS_KEY = "fusion.stream_weights"
 AttentionMaps = np.ndarray | None
 
 
@@ -52,12 +56,14 @@ class DualStreamAgent:
                  q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
                  rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop",
-                 feature_norm: bool = False, input_norm: bool = False) -> None:
+                 feature_norm: bool = False, input_norm: bool = False, fusion_weights: str = "equal") -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
         if fusion not in METHODS:
             raise ValueError(f"unknown fusion method {fusion!r} (expected one of {', '.join(METHODS)})")
+        if fusion_weights not in FUSION_WEIGHTS:
+            raise ValueError(f"unknown fusion weights {fusion_weights!r} (expected one of {', '.join(FUSION_WEIGHTS)})")
         self.config = dict(model=model, attention=bool(attention), streams=list(streams), fusion=fusion,
                            q_head_relu=bool(q_head_relu), loss_steps=loss_steps, lr=float(lr),
                            gamma=float(gamma), device=str(device), precision=precision, seed=int(seed),
@@ -68,6 +74,11 @@ class DualStreamAgent:
             self.config["feature_norm"] = True
         if input_norm:
             self.config["input_norm"] = True
+        if fusion_weights != "equal":  # likewise the paper's fusion
+            self.config["fusion_weights"] = fusion_weights
+        #: stream -> fusion weight (`agent.reliability`, set at the end of a learn day); None: 1/2 each (the
+        #: paper's fusion, and a day-1 agent before its first learn day).
+        self.stream_weights: dict[str, float] | None = None
         self.streams = streams
         self.model = model
         self.fusion = fusion
@@ -128,7 +139,8 @@ class DualStreamAgent:
         q_np = {s: np.concatenate(v).astype(np.float32) for s, v in q.items()}
         att_np = {s: (None if v is None else np.concatenate(v).astype(np.float32)) for s, v in att.items()}
         q_t = {s: torch.from_numpy(v) for s, v in q_np.items()}
-        fused = fuse(q_t.get("gray"), q_t.get("depth"), self.fusion).numpy().astype(np.float32)
+        weights = None if self.stream_weights is None else tuple(self.stream_weights.get(m, 0.0) for m in MODALITIES)
+        fused = fuse(q_t.get("gray"), q_t.get("depth"), self.fusion, weights).numpy().astype(np.float32)
         return fused, q_np, att_np
 
     def act(self, obs: dict[str, np.ndarray], epsilon: float, rng: np.random.Generator,
@@ -167,16 +179,38 @@ class DualStreamAgent:
     def state(self) -> dict[str, torch.Tensor]:
         """Everything a bit-exact resume needs (online, target, optimizer buffers, update counters) as one
         flat {"<stream>.<key>": CPU tensor} dict (keys: `StreamLearner.state`): the campaign's state files
-        and the learn stage's checkpoints hold exactly this. A snapshot: later updates do not alter it."""
-        return {f"{s}.{k}": v for s, l in self.learners.items() for k, v in l.state().items()}
+        and the learn stage's checkpoints hold exactly this, plus `STREAM_WEIGHTS_KEY` once the stream weights
+        are set. A snapshot: later updates do not alter it."""
+        out = {f"{s}.{k}": v for s, l in self.learners.items() for k, v in l.state().items()}
+        if self.stream_weights is not None:
+            out[STREAM_WEIGHTS_KEY] = torch.tensor([self.stream_weights.get(m, 0.0) for m in MODALITIES],
+                                                   dtype=torch.float64)
+        return out
+
+    def set_stream_weights(self, weights: dict[str, float] | None) -> None:
+        """The fusion's weight of each stream (`agent.reliability`; each >= 0), or None for 1/2 each."""
+        if weights is not None:
+            if set(weights) != set(self.streams) or any(not (w >= 0) for w in weights.values()):
+                raise ValueError(f"stream weights {weights}: expected one weight >= 0 per stream {list(self.streams)}")
+            weights = {s: float(weights[s]) for s in self.streams}
+        self.stream_weights = weights
 
     def load_state(self, tensors: dict[str, torch.Tensor]) -> None:
         """Restore `state()`; ValueError when the streams or keys do not match this agent."""
+        tensors = dict(tensors)
+        weights = tensors.pop(STREAM_WEIGHTS_KEY, None)
         found = {k.split(".", 1)[0] for k in tensors}
         if found != set(self.streams):
             raise ValueError(f"agent state for streams {sorted(found)}, agent has {list(self.streams)}")
         for s, learner in self.learners.items():
             learner.load_state({k[len(s) + 1:]: v for k, v in tensors.items() if k.startswith(f"{s}.")})
+        if weights is None:
+            self.stream_weights = None
+        else:
+            w = weights.double().tolist()
+            if len(w) != len(MODALITIES):
+                raise ValueError(f"{STREAM_WEIGHTS_KEY}: expected {len(MODALITIES)} weights, got {len(w)}")
+            self.set_stream_weights({s: w[MODALITIES.index(s)] for s in self.streams})
 
     def _metadata(self, stream: str, which: str) -> dict[str, str]:
         c = self.config

@@ -13,6 +13,10 @@ Methods, each returning [B, 4] from two [B, 4] inputs:
   contributes zeros, so the other stream decides.
 
 A single stream (the other is None) passes through unchanged: its raw Q-values.
+
+`weights` (w_gray, w_depth), the `agent.fusion_weights: handshake_auc` deviation (`agent.reliability`), replaces
+the two 1/2: fused = (w_gray norm(q_gray) + w_depth norm(q_depth)) / (w_gray + w_depth). None, or two zeros,
+is the paper's 1/2 each.
 """
 
 from __future__ import annotations
@@ -44,8 +48,10 @@ _NORMALISE = {"sum": sum_normalise, "softmax": lambda q: torch.softmax(q.float()
               "minmax": minmax_normalise}
 
 
-def fuse(q_gray: torch.Tensor | None, q_depth: torch.Tensor | None, method: str = "sum") -> torch.Tensor:
-    """Fused Q-values [B, 4] of the grey and depth streams (either may be None: the other passes through)."""
+def fuse(q_gray: torch.Tensor | None, q_depth: torch.Tensor | None, method: str = "sum",
+         weights: tuple[float, float] | None = None) -> torch.Tensor:
+    """Fused Q-values [B, 4] of the grey and depth streams (either may be None: the other passes through),
+    weighted 1/2 each or by `weights` (w_gray, w_depth), each >= 0."""
     if method not in _NORMALISE:
         raise ValueError(f"unknown fusion method {method!r} (expected one of {', '.join(METHODS)})")
     if q_gray is None and q_depth is None:
@@ -55,4 +61,11 @@ def fuse(q_gray: torch.Tensor | None, q_depth: torch.Tensor | None, method: str 
     if q_depth is None:
         return q_gray
     norm = _NORMALISE[method]
+    if weights is not None:
+        w_gray, w_depth = (float(w) for w in weights)
+        if w_gray < 0 or w_depth < 0 or not (w_gray + w_depth >= 0):
+            raise ValueError(f"fuse: weights must be >= 0, got {weights}")
+        if w_gray + w_depth > 0:
+            total = w_gray + w_depth
+            return (w_gray / total) * norm(q_gray) + (w_depth / total) * norm(q_depth)
     return 0.5 * (norm(q_gray) + norm(q_depth))

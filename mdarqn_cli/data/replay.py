@@ -103,14 +103,23 @@ class ReplayMemory:
         successful handshakes": with 24 of them and centre crops only, a day-1 learner's held-out handshake AUC
         falls back to chance after 300 updates).
         """
-        ok = failed = 0
-        for records, kept in zip(self._records, self._kept, strict=True):
+        outcomes = [ok for _, _, ok in self.handshakes()]
+        return int(sum(outcomes)), len(outcomes) - int(sum(outcomes))
+
+    def handshakes(self) -> list[tuple[int, int, bool]]:
+        """(log, step, succeeded) of every handshake experience in memory (action handshake; reward > 0 is a
+        success), in add order: what `agent.reliability` scores each stream on."""
+        out = []
+        for k, (records, kept) in enumerate(zip(self._records, self._kept, strict=True)):
             for i in kept.tolist():
                 r = records[i]
                 if int(r["action"]) == HANDSHAKE:
-                    ok += float(r["reward"]) > 0
-                    failed += float(r["reward"]) <= 0
-        return int(ok), int(failed)
+                    out.append((k, int(i), float(r["reward"]) > 0))
+        return out
+
+    def frames(self, log: int, step: int, modality: str) -> np.ndarray:
+        """A step's whole frames of one modality (uint8 grey / uint16 depth [8, 240, 320]), as logged."""
+        return self._frames(int(log), int(step), modality)
 
     def __len__(self) -> int:
         """The number of sampleable (experience, variant) rows."""

@@ -41,8 +41,16 @@ def handshake_ratio(successes: int, attempts: int) -> float | None:
 def handshake_auc(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> float | None:
     """Rank AUC of Q(s, handshake) - max_{a != handshake} Q(s, a) for handshake-acceptable steps; None when
     either class is empty. Ties count one half (the Mann-Whitney statistic)."""
-    margin = handshake_margin(q)
-    pos = np.array([HANDSHAKE in a for a in acceptable])
+    return rank_auc(handshake_margin(q), [HANDSHAKE in a for a in acceptable])
+
+
+def rank_auc(scores: np.ndarray, positive: Sequence[bool]) -> float | None:
+    """The chance that a positive's score exceeds a negative's, ties counting one half (the Mann-Whitney
+    statistic over average ranks); None when either class is empty."""
+    margin = np.asarray(scores, dtype=np.float64)
+    pos = np.asarray(positive, dtype=bool)
+    if pos.shape != margin.shape:
+        raise ValueError("scores and positive differ in length")
     n_pos, n_neg = int(pos.sum()), int((~pos).sum())
     if n_pos == 0 or n_neg == 0:
         return None

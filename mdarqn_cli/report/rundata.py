@@ -145,9 +145,10 @@ def read_day(run: RunDir, day: int, streams: list[str], failed: set[tuple[int, s
         rec.learn_curve = run.learn_metrics(day)
         rec.learn = _learn_means(done, rec.learn_curve, streams)
         metrics = (done or {}).get("metrics", {})
+        fusion = [f"{m}_fusion_{k}" for m in streams for k in ("auc", "weight")]  # agent.fusion_weights
         rec.learn_counts = {k: metrics.get(k) for k in ("updates", "experiences", "memory_experiences",
                                                         "memory_handshakes_ok", "memory_handshakes_failed",
-                                                        "draws_per_row")}
+                                                        "draws_per_row", *fusion)}
     if rec.states["evaluate"] == "done":
         rec.evaluate = run.eval_metrics(day)
     return rec

@@ -54,6 +54,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append("trunk features layer-normalised")
     if run.get("agent.input_norm", False):
         out.append("inputs standardised")
+    if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
+        out.append("streams fused by their handshake AUC")
     return out
 
 

@@ -125,6 +125,10 @@ def learning_table(run: RunData) -> Table:
     cols = ["Day", "Updates", "Memory rows", "Experiences", "Handshakes in memory (ok/failed)", "Draws per row"]
     for m in run.streams:
         cols += [f"{m} TD loss", f"{m} mean max-Q"]
+    weighted = any((rec.learn_counts or {}).get(f"{m}_fusion_weight") is not None
+                   for rec in run.days for m in run.streams)
+    if weighted:  # agent.fusion_weights: handshake_auc
+        cols += [f"{m} fusion weight (AUC)" for m in run.streams]
     rows = []
     for rec in run.days:
         if rec.learn is None and rec.states["learn"] != "done":
@@ -138,6 +142,9 @@ def learning_table(run: RunData) -> Table:
         for m in run.streams:
             v = (rec.learn or {}).get(m, {})
             row += [fmt(v.get("td_loss"), 4), fmt(v.get("mean_max_q"), 4)]
+        if weighted:
+            row += [f"{fmt(counts.get(f'{m}_fusion_weight'))} ({fmt(counts.get(f'{m}_fusion_auc'))})"
+                    for m in run.streams]
         rows.append(row)
     note = ("Memory rows: the (experience, augmented variant) rows the day's minibatches are drawn from; "
             "handshakes in memory: successful (+1) and failed ones among its experiences, the only targets that "
@@ -145,6 +152,10 @@ def learning_table(run: RunData) -> Table:
             "the day revisits each row (a few successes revisited many times are memorised, not learnt; README "
             "\"Does the agent learn?\"). TD loss: the Huber loss of eq. (1) with delta 1, mean per update over "
             "the day; mean max-Q: max_a Q(s, a) of the online network, mean over the day's minibatches.")
+    if weighted:
+        note += (" Fusion weight (agent.fusion_weights: handshake_auc, a named deviation): max(0, 2 AUC - 1), the "
+                 "AUC of the stream's Q(s, handshake) over the memory's taken against refused handshakes at the end "
+                 "of the day; the next day acts on the weighted fusion.")
     return Table("Learning per day", cols, rows, note)
 
 

@@ -22,6 +22,8 @@ def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
     for key in ("feature_norm", "input_norm"):
         if not agent[key]:  # the paper's network: fingerprints from before the key existed still hold
             del agent[key]
+    if agent["fusion_weights"] == "equal":  # likewise the paper's fusion
+        del agent["fusion_weights"]
     return {"agent": agent, "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
             "precision": resolved_precision(cfg), "device": cfg.device}
 
@@ -54,7 +56,8 @@ def build_agent(cfg: CampaignConfig):
                            precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"),
                            rms_decay=cfg.learn.rms_decay, rms_eps=cfg.learn.rms_eps,
                            grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer,
-                           feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm)
+                           feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
+                           fusion_weights=cfg.agent.fusion_weights)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):

@@ -6,7 +6,9 @@ owns the files: metrics.jsonl (one line per update: each stream's TD loss, mean 
 across states and across actions, attention entropy, per-layer update/weight ratios) and an in-stage
 checkpoint every `learn.checkpoint_every` updates (`save_checkpoint`: the day's `state()` plus the length of
 metrics.jsonl), so a resume continues bit-exactly. Its outputs: the agent's `state()` (`AGENT_STATE`) and
-the online weights files.
+the online weights files. With `agent.fusion_weights: handshake_auc` (a named deviation) it then scores each
+stream on the memory's handshakes (`agent.reliability`) and stores the fusion weights in the agent's state;
+its metrics name each stream's AUC and weight.
 """
 
 from __future__ import annotations
@@ -134,12 +136,19 @@ def run(ctx) -> dict[str, Any]:
                 os.fsync(mf.fileno())
                 save_checkpoint(ckpt, day, mf.tell())
                 crash_point(NAME, ctx.day)
+    reliability = {}
+    if cfg.agent.fusion_weights == "handshake_auc" and len(streams) > 1:
+        from mdarqn_cli.agent.reliability import stream_reliability
+
+        reliability = stream_reliability(agent, day.memory, cfg.depth_max_mm)
+        agent.set_stream_weights({m: r["weight"] for m, r in reliability.items()})
     save_agent(agent, work)
     agent.save_weights(str(work / "online"))
     if ckpt.exists():
         ckpt.unlink()
     ok, failed = day.memory.handshake_outcomes()
-    return {"updates": day.total, "experiences": len(day.memory), "memory_experiences": day.memory.n_experiences,
+    return {**{f"{m}_fusion_{k}": r[k] for m, r in reliability.items() for k in ("auc", "weight")},
+            "updates": day.total, "experiences": len(day.memory), "memory_experiences": day.memory.n_experiences,
             "memory_handshakes_ok": ok, "memory_handshakes_failed": failed,
             "draws_per_row": round(day.total * lc.minibatch / max(len(day.memory), 1), 3),
             "target_rows_evaluated": int(day.cache.known.sum()),
