@@ -108,6 +108,13 @@ def test_the_agent_fuses_by_its_stream_weights_and_keeps_them_in_its_state():
     assert again.stream_weights is None
     with pytest.raises(ValueError, match="one weight >= 0 per stream"):
         agent.set_stream_weights({"depth": 1.0})
+    # an agent of the paper's fusion ignores weights in a state (a campaign forked back to it) and refuses new ones
+    paper = DualStreamAgent(seed=1)
+    paper.load_state({**state, STREAM_WEIGHTS_KEY: torch.tensor([0.0, 0.6], dtype=torch.float64)})
+    assert paper.stream_weights is None and STREAM_WEIGHTS_KEY not in paper.state()
+    np.testing.assert_array_equal(paper.q_values(obs)[0], equal)
+    with pytest.raises(ValueError, match="1/2 each"):
+        paper.set_stream_weights({"gray": 0.0, "depth": 1.0})
     with pytest.raises(ValueError, match="fusion weights"):
         DualStreamAgent(fusion_weights="auc")
 

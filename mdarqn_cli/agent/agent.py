@@ -77,7 +77,8 @@ class DualStreamAgent:
         if fusion_weights != "equal":  # likewise the paper's fusion
             self.config["fusion_weights"] = fusion_weights
         #: stream -> fusion weight (`agent.reliability`, set at the end of a learn day); None: 1/2 each (the
-        #: paper's fusion, and a day-1 agent before its first learn day).
+        #: paper's fusion, and a day-1 agent before its first learn day). Only a "handshake_auc" agent has them.
+        self.fusion_weights = fusion_weights
         self.stream_weights: dict[str, float] | None = None
         self.streams = streams
         self.model = model
@@ -188,7 +189,10 @@ class DualStreamAgent:
         return out
 
     def set_stream_weights(self, weights: dict[str, float] | None) -> None:
-        """The fusion's weight of each stream (`agent.reliability`; each >= 0), or None for 1/2 each."""
+        """The fusion's weight of each stream (`agent.reliability`; each >= 0), or None for 1/2 each. Only for
+        an agent built with fusion_weights="handshake_auc"."""
+        if weights is not None and self.fusion_weights == "equal":
+            raise ValueError("stream weights: this agent fuses its streams 1/2 each (fusion_weights='equal')")
         if weights is not None:
             if set(weights) != set(self.streams) or any(not (w >= 0) for w in weights.values()):
                 raise ValueError(f"stream weights {weights}: expected one weight >= 0 per stream {list(self.streams)}")
@@ -204,7 +208,7 @@ class DualStreamAgent:
             raise ValueError(f"agent state for streams {sorted(found)}, agent has {list(self.streams)}")
         for s, learner in self.learners.items():
             learner.load_state({k[len(s) + 1:]: v for k, v in tensors.items() if k.startswith(f"{s}.")})
-        if weights is None:
+        if weights is None or self.fusion_weights == "equal":  # e.g. a campaign forked back to the paper's fusion
             self.stream_weights = None
         else:
             w = weights.double().tolist()
