@@ -50,6 +50,7 @@ class AgentConfig:
     #: (README "A blind stream's veto"): each stream weighted by how well its Q(s, handshake) told the memory's
     #: successful handshakes from the failed ones at the end of its learn day, max(0, 2 AUC - 1)
     #: (`agent.reliability`), so that a stream blind to the handshake cue does not veto the other's offers.
+    #: A single-stream agent has nothing to weigh and ignores it.
     fusion_weights: Literal["equal", "handshake_auc"] = "equal"
     q_head_relu: bool = True
     loss_steps: Literal["all", "last"] = "all"

@@ -36,6 +36,8 @@ def test_weighted_fusion_by_hand():
     assert torch.equal(fuse(t([1, 5, 2, 4]), t([-1, 2, 0.5, 3]), weights=(0.0, 0.0)), paper)
     with pytest.raises(ValueError, match=">= 0"):
         fuse(t([1, 1, 1, 1]), t([1, 2, 3, 4]), weights=(-1.0, 1.0))
+    with pytest.raises(ValueError, match=">= 0"):
+        fuse(t([1, 1, 1, 1]), t([1, 2, 3, 4]), weights=(float("nan"), 1.0))
 
 
 def test_rank_auc_and_the_weight_by_hand():

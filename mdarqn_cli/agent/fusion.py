@@ -63,7 +63,7 @@ def fuse(q_gray: torch.Tensor | None, q_depth: torch.Tensor | None, method: str 
     norm = _NORMALISE[method]
     if weights is not None:
         w_gray, w_depth = (float(w) for w in weights)
-        if w_gray < 0 or w_depth < 0 or not (w_gray + w_depth >= 0):
+        if not (w_gray >= 0 and w_depth >= 0):  # NaN included
             raise ValueError(f"fuse: weights must be >= 0, got {weights}")
         if w_gray + w_depth > 0:
             total = w_gray + w_depth

@@ -47,16 +47,16 @@ def handshake_auc(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> float |
 def rank_auc(scores: np.ndarray, positive: Sequence[bool]) -> float | None:
     """The chance that a positive's score exceeds a negative's, ties counting one half (the Mann-Whitney
     statistic over average ranks); None when either class is empty."""
-    margin = np.asarray(scores, dtype=np.float64)
+    x = np.asarray(scores, dtype=np.float64)
     pos = np.asarray(positive, dtype=bool)
-    if pos.shape != margin.shape:
+    if pos.shape != x.shape:
         raise ValueError("scores and positive differ in length")
     n_pos, n_neg = int(pos.sum()), int((~pos).sum())
     if n_pos == 0 or n_neg == 0:
         return None
-    order = np.argsort(margin, kind="stable")
-    ranks = np.empty(len(margin))
-    sorted_m = margin[order]
+    order = np.argsort(x, kind="stable")
+    ranks = np.empty(len(x))
+    sorted_m = x[order]
     i = 0
     while i < len(sorted_m):  # average ranks over ties
         j = i
