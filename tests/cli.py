@@ -1,4 +1,5 @@
-"""Running the real `mdarqn` command in a subprocess, and hashing what a campaign wrote (shared by tests)."""
+"""Running the real `mdarqn` command in a subprocess, hashing what a campaign wrote, and invariants of an evaluate
+stage's metrics (shared by tests)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "experiments" / "smoke.yaml"
@@ -37,6 +40,24 @@ def events(run: Path) -> list[dict]:
     import json
 
     return [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines() if line.strip()]
+
+
+def assert_per_label_agrees_with_table1(test_metrics: dict) -> None:
+    """An evaluate stage's `test` metrics: each network's accuracy per label (`per_label`) adds up to its Table I
+    figures, which are computed apart from it: the labels' steps to the test steps, their right choices to the
+    accuracy, their action counts to the actions chosen, and their handshakes to TPR and FPR."""
+    for name, m in test_metrics.items():
+        labels = m["per_label"]
+        assert sum(v["steps"] for v in labels.values()) == m["steps"], name
+        right = sum(v["steps"] * v["accuracy"] for v in labels.values())
+        assert right == pytest.approx(m["steps"] * m["accuracy"]), name
+        assert [sum(v["actions"][a] for v in labels.values()) for a in range(4)] == m["actions"], name
+        hs_ok = [v for k, v in labels.items() if "S" in k.split(":")[0]]
+        assert sum(v["steps"] for v in hs_ok) == m["positives"], name
+        if m["tpr"] is not None:
+            assert sum(v["actions"][3] for v in hs_ok) == pytest.approx(m["tpr"] * m["positives"]), name
+        for k, v in labels.items():
+            assert sum(v["actions"]) == v["steps"] and 0.0 <= v["chose_best"] <= v["accuracy"] <= 1.0, (name, k)
 
 
 def assert_ranking_agrees_with_greedy(test_metrics: dict) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from cli import assert_ranking_agrees_with_greedy
+from cli import assert_per_label_agrees_with_table1, assert_ranking_agrees_with_greedy
 from PIL import Image
 
 from mdarqn_cli.errors import UserError
@@ -229,6 +229,58 @@ def test_ranking_table_reads_each_stream_and_the_fusion(tmp_path):
     assert (r["depth AUC"], r["depth margin (acceptable)"], r["depth margin (other)"]) == ("0.812", "-0.125", "-0.500")
     assert (r["fused AUC"], r["fused margin (acceptable)"], r["gray AUC"]) == ("0.500", "n/a", "n/a")
     assert t.row("1")["depth AUC"] == "n/a" and t.row("3")["gray AUC"] == "pending"
+
+
+def test_per_label_by_hand():
+    """Six steps of three labels: S:S (hand held out) twice, W:W (only wait) three times, L+H:H once."""
+    from mdarqn_cli.evaluation.metrics import label_key, label_words, per_label
+
+    acceptable = [[3], [0], [0], [1, 2], [3], [0]]
+    best = [3, 0, 0, 2, 3, 0]
+    chosen = [3, 2, 0, 1, 2, 2]
+    r = per_label(chosen, acceptable, best)
+    assert list(r) == ["S:S", "W:W", "L+H:H"]
+    assert r["S:S"] == {"steps": 2, "accuracy": 0.5, "chose_best": 0.5, "actions": [0, 0, 1, 1]}
+    assert r["W:W"] == {"steps": 3, "accuracy": pytest.approx(1 / 3), "chose_best": pytest.approx(1 / 3),
+                        "actions": [1, 0, 2, 0]}
+    assert r["L+H:H"] == {"steps": 1, "accuracy": 1.0, "chose_best": 0.0, "actions": [0, 1, 0, 0]}
+    assert label_key([1, 0], 0) == "W+L:W" and label_key([2, 1], 1) == "L+H:L"
+    assert label_words("W+L:W") == "wait or look (wait best)" and label_words("W:W") == "only wait"
+    with pytest.raises(ValueError):
+        label_key([0, 1], 3)
+    with pytest.raises(ValueError):
+        per_label(chosen[:5], acceptable, best)
+
+
+def test_label_table_and_the_verdict_name_the_label_that_holds_accuracy_down(tmp_path):
+    """Day 2 is right on both hand-held-out steps and on 1 of 4 wait-only steps (waving at 3): its 3 wrong steps
+    are the wait-only ones. Day 1 was evaluated before the accuracy per label was recorded."""
+    from mdarqn_cli.report.summary import weakest_label
+    from mdarqn_cli.report.tables import label_table
+
+    root = make_campaign(tmp_path / "c", days=3)
+    write_evaluate(root, 1, 0.5, 0.0, 0.0, 0, 0)
+    write_evaluate(root, 2, 0.625, 1.0, 0.0, 0, 0)
+    m = root / "day_02" / "evaluate" / "metrics.json"
+    metrics = json.loads(m.read_text())
+    metrics["test"]["fused"]["per_label"] = {
+        "W:W": {"steps": 4, "accuracy": 0.25, "chose_best": 0.25, "actions": [1, 0, 3, 0]},
+        "S:S": {"steps": 2, "accuracy": 1.0, "chose_best": 1.0, "actions": [0, 0, 0, 2]},
+        "L+H:H": {"steps": 2, "accuracy": 0.5, "chose_best": 0.5, "actions": [1, 0, 1, 0]}}
+    m.write_text(json.dumps(metrics))
+    run = read_run(root)
+    t = label_table(run)
+    assert t.columns == ["Day", "S:S (2 steps)", "W:W (4 steps)", "L+H:H (2 steps)"]
+    assert t.row("2")["W:W (4 steps)"] == "0.250, H 75 %" and t.row("2")["S:S (2 steps)"] == "1.000, S 100 %"
+    assert t.row("1")["W:W (4 steps)"] == "n/a" and t.row("3")["S:S (2 steps)"] == "pending"
+    assert "W:W: 6 nobody to engage" in t.note and "W+L:W" not in t.note
+    assert weakest_label(run) == ("most of day 2's wrong choices (3 of 4) are on steps labelled W:W, only wait: "
+                                  "right at 0.250 of its 4 steps, where it chose wave at 75 %")
+    metrics["test"]["fused"]["per_label"] = {"S:S": {"steps": 2, "accuracy": 1.0, "chose_best": 1.0,
+                                                     "actions": [0, 0, 0, 2]}}
+    m.write_text(json.dumps(metrics))
+    assert weakest_label(read_run(root)) is None  # nothing wrong
+    assert weakest_label(read_run(make_campaign(tmp_path / "old", days=1))) is None
 
 
 def test_campaign_report_page_references_only_files_that_exist(tmp_path):
@@ -462,7 +514,8 @@ def test_report_of_a_real_smoke_campaign(tmp_path):
     acc = metrics["test"]["fused"]["accuracy"]
     assert evaluation_table(run).row("1")["Accuracy"] == (f"{acc:.3f}" if acc is not None else "n/a")
     assert_ranking_agrees_with_greedy(metrics["test"])
-    assert "Handshake ranking per day" in page.read_text()
+    assert_per_label_agrees_with_table1(metrics["test"])
+    assert "Handshake ranking per day" in page.read_text() and "Accuracy per label" in page.read_text()
     html = page.read_text()
     for ref in referenced_files(html):
         assert (page.parent / ref).is_file(), ref

@@ -1,6 +1,7 @@
-"""Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class; and how well a
-network's handshake values rank the steps where a handshake is acceptable (`handshake_ranking`), which shows a
-learnt cue before the greedy policy acts on it (issue 11)."""
+"""Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class; how well a network's
+handshake values rank the steps where a handshake is acceptable (`handshake_ranking`), which shows a learnt cue
+before the greedy policy acts on it (issue 11); and the accuracy on each kind of label (`per_label`), which shows
+which labels hold the accuracy down."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, HANDSHAKE, N_ACTIONS
 
 
 def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -> dict[str, float | int | None]:
@@ -92,3 +93,44 @@ def handshake_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dic
     return {"auc": handshake_auc(q, acceptable),
             "margin_acceptable": float(np.median(margin[pos])) if pos.any() else None,
             "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None}
+
+
+def label_key(acceptable: Sequence[int], best: int) -> str:
+    """A step's label as text: the acceptable actions' letters (W wait, L look, H wave, S handshake) in action
+    order, a colon, and the best action's letter: "W+L:W" (wait or look, wait best)."""
+    acc = sorted({int(a) for a in acceptable})
+    if int(best) not in acc:
+        raise ValueError(f"the best action {best} is not among the acceptable {acc}")
+    return "+".join(ACTION_LETTERS[a] for a in acc) + ":" + ACTION_LETTERS[int(best)]
+
+
+def label_words(key: str) -> str:
+    """`label_key` in words, for a sentence: "W+L:W" -> "wait or look (wait best)"; "W:W" -> "only wait"."""
+    acc, best = key.split(":")
+    names = [ACTIONS[ACTION_LETTERS.index(x)] for x in acc.split("+")]
+    if len(names) == 1:
+        return f"only {names[0]}"
+    return f"{' or '.join(names)} ({ACTIONS[ACTION_LETTERS.index(best)]} best)"
+
+
+def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
+              best: Sequence[int]) -> dict[str, dict[str, float | int | list[int]]]:
+    """Per kind of label (`label_key`, in the order first met): its steps, the accuracy of `chosen` there (the
+    share whose choice is acceptable), the share that chose the best action, and the counts of each action
+    chosen (wait, look, wave, handshake). The accuracy is the steps-weighted mean of the labels' accuracies,
+    so the label with the most wrong steps is what holds it down most."""
+    chosen = [int(c) for c in chosen]
+    if not len(chosen) == len(acceptable) == len(best):
+        raise ValueError("chosen, acceptable and best differ in length")
+    groups: dict[str, list[int]] = {}
+    for i, (acc, b) in enumerate(zip(acceptable, best, strict=True)):
+        groups.setdefault(label_key(acc, b), []).append(i)
+    out: dict[str, dict[str, float | int | list[int]]] = {}
+    for key, idx in groups.items():
+        acc_set = set(acceptable[idx[0]])
+        counts = [0] * N_ACTIONS
+        for i in idx:
+            counts[chosen[i]] += 1
+        out[key] = {"steps": len(idx), "accuracy": sum(counts[a] for a in acc_set) / len(idx),
+                    "chose_best": counts[int(best[idx[0]])] / len(idx), "actions": counts}
+    return out

@@ -32,6 +32,7 @@ from mdarqn_cli.report.tables import (
     collection_table,
     day_state,
     evaluation_table,
+    label_table,
     learning_table,
     members_table,
     ordering,
@@ -149,6 +150,9 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                                        "each layer's update/weight ratio."))
     secs.append(learn)
     ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run), ranking_table(run)])
+    labels = label_table(run)
+    if len(labels.columns) > 1:  # days evaluated before the accuracy per label was recorded have none
+        ev.blocks.append(labels)
     if figures.evaluation_figure(run, out / "evaluation.png", reference_accuracies(summary)):
         ev.blocks.insert(0, Figure("evaluation.png", "Accuracy, TPR and FPR of the greedy fused action on "
                                    "the test set, and the live handshake ratio, per evaluated day; grey "

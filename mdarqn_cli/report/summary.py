@@ -160,6 +160,9 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     veto = fusion_veto(run)
     if veto:
         detail.append(veto)
+    weakest = weakest_label(run)
+    if weakest:
+        detail.append(weakest)
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
             + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
@@ -189,6 +192,29 @@ def handshake_cue(run: RunData) -> str | None:
         text += ", below the greedy threshold where a hand is held out (median margin " \
                 f"{r1['margin_acceptable']:+.2f})"
     return text
+
+
+def weakest_label(run: RunData) -> str | None:
+    """Which kind of label holds the accuracy down (`evaluation.metrics.per_label`): on the last evaluated day that
+    recorded it, the label with the most wrong fused choices, its accuracy, and the action chosen most there.
+    None when no evaluated day recorded it or no choice was wrong."""
+    from mdarqn_cli.evaluation.metrics import label_words
+
+    for rec in reversed(run.days):
+        labels = (((rec.evaluate or {}).get("test") or {}).get("fused") or {}).get("per_label")
+        if not labels:
+            continue
+        wrong = {k: round(v["steps"] * (1 - v["accuracy"])) for k, v in labels.items()}
+        total = sum(wrong.values())
+        if not total:
+            return None
+        k = max(wrong, key=lambda key: wrong[key])
+        v = labels[k]
+        top = max(range(len(v["actions"])), key=lambda a: v["actions"][a])
+        return (f"most of day {rec.day}'s wrong choices ({wrong[k]} of {total}) are on steps labelled {k}, "
+                f"{label_words(k)}: right at {fmt(v['accuracy'])} of its {v['steps']} steps, where it chose "
+                f"{ACTIONS[top]} at {100 * v['actions'][top] / v['steps']:.0f} %")
+    return None
 
 
 #: `fusion_veto`: a stream alone offers a hand at this share of the test set's handshake-acceptable steps at least,

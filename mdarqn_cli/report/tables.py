@@ -209,6 +209,50 @@ def ranking_table(run: RunData) -> Table:
     return Table("Handshake ranking per day", cols, rows, note)
 
 
+def _sim_rules_by_label() -> dict[str, str]:
+    """The simulated world's oracle rules (envs/sim/task.py, the paper's Fig. 3 cases) behind each label key."""
+    from mdarqn_cli.envs.sim.task import RULE_NAMES, RULES
+    from mdarqn_cli.evaluation.metrics import label_key
+
+    out: dict[str, list[str]] = {}
+    for r, rule in RULES.items():
+        out.setdefault(label_key(rule["acceptable"], rule["best"]), []).append(f"{r} {RULE_NAMES[r]}")
+    return {k: ", ".join(v) for k, v in out.items()}
+
+
+def label_table(run: RunData) -> Table:
+    """Per evaluated day: the fused greedy policy's accuracy on each kind of test label, and the action it chose
+    most there (`evaluation.metrics.per_label`): which labels hold the day's accuracy down."""
+    keys: dict[str, int] = {}
+    for rec in run.days:
+        for k, v in (((rec.evaluate or {}).get("test") or {}).get("fused") or {}).get("per_label", {}).items():
+            keys.setdefault(k, v["steps"])
+    order = sorted(keys, key=lambda k: (not k.startswith("S"), -keys[k]))
+    cols = ["Day"] + [f"{k} ({keys[k]} steps)" for k in order]
+
+    def cells(ev: dict[str, Any]) -> list[str]:
+        labels = (ev.get("test", {}).get("fused") or {}).get("per_label") or {}
+        out = []
+        for k in order:
+            v = labels.get(k)
+            if not v:
+                out.append(NA)
+                continue
+            top = max(range(len(v["actions"])), key=lambda a: v["actions"][a])
+            out.append(f"{fmt(v['accuracy'])}, {LETTERS[top]} {100 * v['actions'][top] / v['steps']:.0f} %")
+        return out
+
+    rows = per_evaluated_day(run, len(cols), cells)
+    rules = _sim_rules_by_label()
+    known = "; ".join(f"{k}: {rules[k]}" for k in order if k in rules)
+    note = ("Labels: the acceptable actions, a colon, the best one (W wait, L look, H wave, S handshake). Each "
+            "cell: the share of that label's test steps whose greedy fused action is acceptable, then the action "
+            "chosen most there and its share. A label right at a constant action's rate while another is right "
+            "nowhere is a cue not learnt." + (f" The simulated world's rules behind them: {known}." if known else "")
+            + " n/a: evaluated before this was recorded.")
+    return Table("Accuracy per label", cols, rows, note)
+
+
 # ------------------------------------------------------------------------------------ a sweep
 
 @dataclass

@@ -1,7 +1,8 @@
 """Stage `evaluate`: the day's network on the held-out test set and in live trials (paper VI, Table I).
 
 Accuracy, TPR and FPR of the greedy fused action and of each stream alone on the test set, with how well each
-one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins); the handshake
+one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins) and its
+accuracy on each kind of label (`per_label`: which labels hold the accuracy down); the handshake
 ratio of the greedy policy acting live (epsilon 0, attention steering) in held-out simulated scenes,
 the same scenes every day so that days compare; a few Fig. 3-style attention overlays.
 """
@@ -14,7 +15,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, table1_metrics
+from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, per_label, table1_metrics
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
 from mdarqn_cli.seeding import episode_seed, rng_for
 
@@ -60,10 +61,11 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             bar.advance(len(idx))
     records = reader.records()
     acceptable = [list(r["oracle"]["acceptable"]) for r in records]
+    best = [int(r["oracle"]["best"]) for r in records]
     q_all = {k: np.concatenate(qs) if qs else np.zeros((0, 4)) for k, qs in q_by.items()}
     chosen = {k: [int(a) for a in q.argmax(1)] for k, q in q_all.items()}
-    metrics = {k: {**table1_metrics(chosen[k], acceptable), "handshake_ranking": handshake_ranking(q, acceptable)}
-               for k, q in q_all.items()}
+    metrics = {k: {**table1_metrics(chosen[k], acceptable), "handshake_ranking": handshake_ranking(q, acceptable),
+                   "per_label": per_label(chosen[k], acceptable, best)} for k, q in q_all.items()}
     q = q_all["fused"]
     panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
     return metrics, panels
