@@ -74,6 +74,13 @@ def test_calibrate_set_calibrates_a_world_variant_with_its_penalty_and_refuses_b
     assert data["labels"]["wait_only"] == 1.0 and data["labels"]["handshake_acceptable"] == 0.0
     assert data["always_handshake"]["successes"] == 0
     assert data["consistency"]["handshake_reward_otherwise"] == -1.0
+    # Nobody to react: waiting, waving and looking return exactly the same, under the oracle's continuation and
+    # under a random one shared by the branches (its offered hands fail alike in both).
+    con = data["consistency"]
+    assert con["wait_only_states"] > 0 and con["wait_only_gain_over_wave"] == 0.0
+    uni = con["uniform_behaviour"]
+    assert uni["wait_only_gain_over_wave"] == uni["wait_only_gain_over_look"] == 0.0
+    assert uni["look_wave_return_gain"] is None  # no look/wave state in an empty place
     # As a user runs it (the entry point maps a user mistake to one line and exit code 2).
     root = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}

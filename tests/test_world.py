@@ -186,6 +186,26 @@ def test_labels_are_neither_rare_nor_trivial_and_rewards_prefer_them(walk):
     assert set(gains.wait_only_over_look) <= set(gains.wait_over_look)
 
 
+def test_a_random_continuation_is_shared_by_the_branches_of_a_state():
+    """Common random numbers: from one snapshot, the same first action under the same state's random
+    continuation returns the same; the next state branched draws its own continuation; the oracle's
+    continuation is untouched by the option."""
+    from mdarqn_cli.envs.sim.env import SocialInteractionEnv
+
+    env = SocialInteractionEnv(CFG, 0.1, render=False)
+    try:
+        env.reset(seed=held_out_seeds(1, 5)[0])
+        gains = ReturnGains(horizon=30, uniform=True)
+        a, b = gains._returns(env, (WAIT, WAIT), random_continuation=True)
+        assert a == b and gains._branched == 1
+        oracle = gains._returns(env, (WAIT,))
+        assert gains._branched == 1 and oracle == ReturnGains()._returns(env, (WAIT,))
+        draws = [gains._returns(env, (WAIT,), random_continuation=True)[0] for _ in range(6)]
+        assert gains._branched == 7 and len(set(draws)) > 1  # each branched state has its own draws
+    finally:
+        env.close()
+
+
 def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
     infos = uniform_states(150, held_out_seeds(3, 4), render=True)
     c = ceiling(infos)

@@ -109,8 +109,16 @@ def calibration_table(r: dict) -> str:
               f"    over waving   {_v(con.get('wait_only_gain_over_wave'))} "
               f"+- {_v(con.get('wait_only_gain_over_wave_se'))}   [> 0, else a gesture is free]",
               f"    over looking  {_v(con.get('wait_only_gain_over_look'))} "
-              f"+- {_v(con.get('wait_only_gain_over_look_se'))}   [> 0, else a gesture is free]",
-              f"{r.get('seconds', 0):.0f} s"]
+              f"+- {_v(con.get('wait_only_gain_over_look_se'))}   [> 0, else a gesture is free]"]
+    uni = con.get("uniform_behaviour")
+    if uni:
+        lines += ["  the same, the robot's later actions at random (what day 1's returns show)",
+                  f"    look/wave over wait  {_v(uni['look_wave_return_gain'])} "
+                  f"+- {_v(uni['look_wave_return_gain_se'])}",
+                  f"    only waiting right: over waving {_v(uni['wait_only_gain_over_wave'])} "
+                  f"+- {_v(uni['wait_only_gain_over_wave_se'])}, over looking {_v(uni['wait_only_gain_over_look'])} "
+                  f"+- {_v(uni['wait_only_gain_over_look_se'])}"]
+    lines += [f"{r.get('seconds', 0):.0f} s"]
     return "\n".join(lines)
 
 

@@ -16,7 +16,11 @@ Everything runs on held-out world seeds (`held_out_seeds`), never the seeds camp
   states whose best action is waiting (a photo, a conversation, nobody to engage), the gain of waiting over
   waving and over looking. Each continuation is played by the oracle policy from the same snapshot of the
   world. A return-maximising learner can only learn to wait where waiting pays: where that gain is about 0,
-  a gesture is free and "always wave" is as good in return as the labels.
+  a gesture is free and "always wave" is as good in return as the labels. The same gains again with the
+  robot's later actions drawn at random (the test set's and day 1's uniform behaviour, common random numbers
+  for both branches; `uniform_behaviour`): what a learner can see in returns before its own policy is good.
+  Where the oracle's gain is large and this one about 0, the label pays only to a robot that already
+  behaves well later (README "Where the accuracy is lost").
 - **Margin**: how many labels sit on a rule's threshold? The same observer as the ceiling's, but reading each
   continuous cue with a random error (`PERCEPTION_NOISE`: distance and gait speed relative, facing, radial
   velocity and how far the hand is out absolute), applies the rules; its accuracy against the exact labels.
@@ -43,6 +47,8 @@ PERCEPTION_NOISE: dict[str, dict[str, float]] = {
     "small": {"distance": 0.05, "facing": 0.1, "speed": 0.2, "radial": 0.1, "hand_out": 0.1},
     "medium": {"distance": 0.10, "facing": 0.2, "speed": 0.35, "radial": 0.2, "hand_out": 0.2},
 }
+#: The random continuations of `ReturnGains(uniform=True)` draw from this seed and the state's count.
+UNIFORM_CONTINUATION_SEED = 77_001
 #: Held-out world seeds start here, far from the small seeds that tests and campaigns use.
 HELD_OUT_BASE = 900_000
 
@@ -193,7 +199,10 @@ def margin(infos: Sequence[dict], config: SimConfig | None = None, seed: int = 0
     return out
 
 
-def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (SocialInteractionEnv)
+def _continuation_return(env, first: int, horizon: int,  # noqa: ANN001 (SocialInteractionEnv)
+                         rng: np.random.Generator | None = None) -> float:
+    """The `horizon`-step return of playing `first`, then the oracle's best action (or, with `rng`, uniformly
+    random actions drawn from it)."""
     total = 0.0
     action = first
     for _ in range(horizon):
@@ -201,7 +210,7 @@ def _oracle_return(env, first: int, horizon: int) -> float:  # noqa: ANN001 (Soc
         total += r
         if truncated:
             break
-        action = int(info["oracle"]["best"])
+        action = int(info["oracle"]["best"]) if rng is None else int(rng.integers(N_ACTIONS))
     return total
 
 
@@ -212,22 +221,33 @@ class ReturnGains:
     - at every `wait_every`-th state whose best action is waiting, the return of waiting minus that of waving
       (`wait_over_wave`) and minus that of looking (`wait_over_look`); in those whose label is wait alone
       (nobody to engage: look is not acceptable either), the same two differences again (`wait_only_over_wave`,
-      `wait_only_over_look`): there both must be above 0, else a gesture is free where only waiting is right."""
+      `wait_only_over_look`): there both must be above 0, else a gesture is free where only waiting is right;
+    - with `uniform`, in the same look/wave and wait-only states, the same differences with the continuation's
+      actions drawn uniformly at random, one draw shared by the branches of a state (`uniform_gains`,
+      `uniform_wait_only_over_wave`, `uniform_wait_only_over_look`)."""
 
-    def __init__(self, horizon: int = 30, every: int = 3, wait_every: int = 3) -> None:
-        self.horizon, self.every, self.wait_every = horizon, every, wait_every
+    def __init__(self, horizon: int = 30, every: int = 3, wait_every: int = 3, uniform: bool = False) -> None:
+        self.horizon, self.every, self.wait_every, self.uniform = horizon, every, wait_every, uniform
         self.gains: list[float] = []
         self.wait_over_wave: list[float] = []
         self.wait_over_look: list[float] = []
         self.wait_only_over_wave: list[float] = []
         self.wait_only_over_look: list[float] = []
+        self.uniform_gains: list[float] = []
+        self.uniform_wait_only_over_wave: list[float] = []
+        self.uniform_wait_only_over_look: list[float] = []
         self._seen = {LOOK: 0, WAIT: 0}
+        self._branched = 0  # states branched with a random continuation: each one's draws are its own
 
-    def _returns(self, env, actions: tuple[int, ...]) -> list[float]:  # noqa: ANN001 (SocialInteractionEnv)
+    def _returns(self, env, actions: tuple[int, ...],  # noqa: ANN001 (SocialInteractionEnv)
+                 random_continuation: bool = False) -> list[float]:
         snap = env.snapshot()
         out = []
+        key = self._branched
+        self._branched += random_continuation
         for a in actions:
-            out.append(_oracle_return(env, a, self.horizon))
+            rng = np.random.default_rng([UNIFORM_CONTINUATION_SEED, key]) if random_continuation else None
+            out.append(_continuation_return(env, a, self.horizon, rng))
             env.restore(snap)
         return out
 
@@ -242,6 +262,9 @@ class ReturnGains:
         if kind == LOOK:
             labelled, waited = self._returns(env, (best, WAIT))
             self.gains.append(labelled - waited)
+            if self.uniform:
+                labelled, waited = self._returns(env, (best, WAIT), random_continuation=True)
+                self.uniform_gains.append(labelled - waited)
         else:
             waited, waved, looked = self._returns(env, (WAIT, WAVE, LOOK))
             self.wait_over_wave.append(waited - waved)
@@ -249,6 +272,10 @@ class ReturnGains:
             if list(info["oracle"]["acceptable"]) == [WAIT]:
                 self.wait_only_over_wave.append(waited - waved)
                 self.wait_only_over_look.append(waited - looked)
+                if self.uniform:
+                    waited, waved, looked = self._returns(env, (WAIT, WAVE, LOOK), random_continuation=True)
+                    self.uniform_wait_only_over_wave.append(waited - waved)
+                    self.uniform_wait_only_over_look.append(waited - looked)
 
 
 def _se(v: list[float]) -> float | None:
@@ -274,6 +301,14 @@ def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
             "wait_only_gain_over_look": mean(gains.wait_only_over_look),
             "wait_only_gain_over_look_se": _se(gains.wait_only_over_look),
             "wait_only_states": len(gains.wait_only_over_wave),
+            "uniform_behaviour": {
+                "look_wave_return_gain": mean(gains.uniform_gains),
+                "look_wave_return_gain_se": _se(gains.uniform_gains),
+                "wait_only_gain_over_wave": mean(gains.uniform_wait_only_over_wave),
+                "wait_only_gain_over_wave_se": _se(gains.uniform_wait_only_over_wave),
+                "wait_only_gain_over_look": mean(gains.uniform_wait_only_over_look),
+                "wait_only_gain_over_look_se": _se(gains.uniform_wait_only_over_look),
+            } if gains.uniform else None,
             "horizon": gains.horizon}
 
 
@@ -287,7 +322,7 @@ def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: Si
         tick(p)
         report[p] = handshake_ratio(p, steps, seeds, config, failure_penalty).to_dict()
     tick("labels and consistency")
-    gains = ReturnGains(every=1)
+    gains = ReturnGains(every=1, uniform=True)
     infos = uniform_states(steps, seeds, config, failure_penalty=failure_penalty, visit=gains)
     report["labels"] = label_stats(infos)
     report["consistency"] = consistency(infos, gains)
