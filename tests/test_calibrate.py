@@ -81,6 +81,11 @@ def test_calibrate_set_calibrates_a_world_variant_with_its_penalty_and_refuses_b
     uni = con["uniform_behaviour"]
     assert uni["wait_only_gain_over_wave"] == uni["wait_only_gain_over_look"] == 0.0
     assert uni["look_wave_return_gain"] is None  # no look/wave state in an empty place
+    from mdarqn_cli.cli.env import calibration_table
+
+    table = calibration_table(data)
+    assert "only waiting right: over waving 0.000 +- 0.000, over looking 0.000 +- 0.000" in table
+    assert "look/wave over wait  not measured" in table and max(map(len, table.splitlines())) <= 80
     # As a user runs it (the entry point maps a user mistake to one line and exit code 2).
     root = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}

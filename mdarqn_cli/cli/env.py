@@ -68,7 +68,8 @@ def calibrate(
 
 
 def _v(x: float | None) -> str:
-    return "not measured" if x is None else f"{x:.3f}"
+    """Three decimals; a value that rounds to zero prints as 0.000, whatever its sign (a sum of +-1e-18)."""
+    return "not measured" if x is None else f"{x:.3f}" if round(x, 3) != 0 else "0.000"
 
 
 def calibration_table(r: dict) -> str:
