@@ -44,7 +44,8 @@ def calibrate(
 ) -> None:
     """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling, the
     margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
-    on held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
+    with the oracle playing the later decisions and again with them at random (what day 1's data can show), on
+    held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.config_sim import SimConfig
     from mdarqn_cli.envs.sim.calibrate import world_report
