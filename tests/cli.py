@@ -57,7 +57,7 @@ def assert_per_label_agrees_with_table1(test_metrics: dict) -> None:
         if m["tpr"] is not None:
             assert sum(v["actions"][3] for v in hs_ok) == pytest.approx(m["tpr"] * m["positives"]), name
         for k, v in labels.items():
-            assert sum(v["actions"]) == v["steps"] and 0.0 <= v["chose_best"] <= v["accuracy"] <= 1.0, (name, k)
+            assert sum(v["actions"]) == v["steps"] and 0.0 <= v["accuracy"] <= 1.0, (name, k)
 
 
 def assert_ranking_agrees_with_greedy(test_metrics: dict) -> None:

@@ -240,10 +240,9 @@ def test_per_label_by_hand():
     chosen = [3, 2, 0, 1, 2, 2]
     r = per_label(chosen, acceptable, best)
     assert list(r) == ["S:S", "W:W", "L+H:H"]
-    assert r["S:S"] == {"steps": 2, "accuracy": 0.5, "chose_best": 0.5, "actions": [0, 0, 1, 1]}
-    assert r["W:W"] == {"steps": 3, "accuracy": pytest.approx(1 / 3), "chose_best": pytest.approx(1 / 3),
-                        "actions": [1, 0, 2, 0]}
-    assert r["L+H:H"] == {"steps": 1, "accuracy": 1.0, "chose_best": 0.0, "actions": [0, 1, 0, 0]}
+    assert r["S:S"] == {"steps": 2, "accuracy": 0.5, "actions": [0, 0, 1, 1]}
+    assert r["W:W"] == {"steps": 3, "accuracy": pytest.approx(1 / 3), "actions": [1, 0, 2, 0]}
+    assert r["L+H:H"] == {"steps": 1, "accuracy": 1.0, "actions": [0, 1, 0, 0]}
     assert label_key([1, 0], 0) == "W+L:W" and label_key([2, 1], 1) == "L+H:L"
     assert label_words("W+L:W") == "wait or look (wait best)" and label_words("W:W") == "only wait"
     with pytest.raises(ValueError):
@@ -264,9 +263,9 @@ def test_label_table_and_the_verdict_name_the_label_that_holds_accuracy_down(tmp
     m = root / "day_02" / "evaluate" / "metrics.json"
     metrics = json.loads(m.read_text())
     metrics["test"]["fused"]["per_label"] = {
-        "W:W": {"steps": 4, "accuracy": 0.25, "chose_best": 0.25, "actions": [1, 0, 3, 0]},
-        "S:S": {"steps": 2, "accuracy": 1.0, "chose_best": 1.0, "actions": [0, 0, 0, 2]},
-        "L+H:H": {"steps": 2, "accuracy": 0.5, "chose_best": 0.5, "actions": [1, 0, 1, 0]}}
+        "W:W": {"steps": 4, "accuracy": 0.25, "actions": [1, 0, 3, 0]},
+        "S:S": {"steps": 2, "accuracy": 1.0, "actions": [0, 0, 0, 2]},
+        "L+H:H": {"steps": 2, "accuracy": 0.5, "actions": [1, 0, 1, 0]}}
     m.write_text(json.dumps(metrics))
     run = read_run(root)
     t = label_table(run)
@@ -276,8 +275,7 @@ def test_label_table_and_the_verdict_name_the_label_that_holds_accuracy_down(tmp
     assert "W:W: 6 nobody to engage" in t.note and "W+L:W" not in t.note
     assert weakest_label(run) == ("most of day 2's wrong choices (3 of 4) are on steps labelled W:W, only wait: "
                                   "right at 0.250 of its 4 steps, where it chose wave at 75 %")
-    metrics["test"]["fused"]["per_label"] = {"S:S": {"steps": 2, "accuracy": 1.0, "chose_best": 1.0,
-                                                     "actions": [0, 0, 0, 2]}}
+    metrics["test"]["fused"]["per_label"] = {"S:S": {"steps": 2, "accuracy": 1.0, "actions": [0, 0, 0, 2]}}
     m.write_text(json.dumps(metrics))
     assert weakest_label(read_run(root)) is None  # nothing wrong
     assert weakest_label(read_run(make_campaign(tmp_path / "old", days=1))) is None

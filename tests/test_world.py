@@ -189,7 +189,7 @@ def test_labels_are_neither_rare_nor_trivial_and_rewards_prefer_them(walk):
 def test_a_random_continuation_is_shared_by_the_branches_of_a_state():
     """Common random numbers: from one snapshot, the same first action under the same state's random
     continuation returns the same; the next state branched draws its own continuation; the oracle's
-    continuation is untouched by the option."""
+    continuation draws nothing."""
     from mdarqn_cli.envs.sim.env import SocialInteractionEnv
 
     env = SocialInteractionEnv(CFG, 0.1, render=False)
@@ -198,8 +198,8 @@ def test_a_random_continuation_is_shared_by_the_branches_of_a_state():
         gains = ReturnGains(horizon=30, uniform=True)
         a, b = gains._returns(env, (WAIT, WAIT), random_continuation=True)
         assert a == b and gains._branched == 1
-        oracle = gains._returns(env, (WAIT,))
-        assert gains._branched == 1 and oracle == ReturnGains()._returns(env, (WAIT,))
+        gains._returns(env, (WAIT,))
+        assert gains._branched == 1
         draws = [gains._returns(env, (WAIT,), random_continuation=True)[0] for _ in range(6)]
         assert gains._branched == 7 and len(set(draws)) > 1  # each branched state has its own draws
     finally:

@@ -116,9 +116,9 @@ def label_words(key: str) -> str:
 def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
               best: Sequence[int]) -> dict[str, dict[str, float | int | list[int]]]:
     """Per kind of label (`label_key`, in the order first met): its steps, the accuracy of `chosen` there (the
-    share whose choice is acceptable), the share that chose the best action, and the counts of each action
-    chosen (wait, look, wave, handshake). The accuracy is the steps-weighted mean of the labels' accuracies,
-    so the label with the most wrong steps is what holds it down most."""
+    share whose choice is acceptable) and the counts of each action chosen (wait, look, wave, handshake). The
+    accuracy is the steps-weighted mean of the labels' accuracies, so the label with the most wrong steps is what
+    holds it down most."""
     chosen = [int(c) for c in chosen]
     if not len(chosen) == len(acceptable) == len(best):
         raise ValueError("chosen, acceptable and best differ in length")
@@ -131,6 +131,5 @@ def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
         counts = [0] * N_ACTIONS
         for i in idx:
             counts[chosen[i]] += 1
-        out[key] = {"steps": len(idx), "accuracy": sum(counts[a] for a in acc_set) / len(idx),
-                    "chose_best": counts[int(best[idx[0]])] / len(idx), "actions": counts}
+        out[key] = {"steps": len(idx), "accuracy": sum(counts[a] for a in acc_set) / len(idx), "actions": counts}
     return out

@@ -18,7 +18,7 @@ from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS
 from mdarqn_cli.evaluation.baselines import test_set_baselines
 from mdarqn_cli.report.paper import PAPER_TABLE1
 from mdarqn_cli.report.rundata import RunData
-from mdarqn_cli.report.tables import Table, base_label, fmt, fmt_paper, last_metrics
+from mdarqn_cli.report.tables import Table, base_label, fmt, fmt_paper, last_metrics, most_chosen
 
 NOT_MEASURED = "not measured"
 METRICS = ("accuracy", "tpr", "fpr", "handshake_ratio")
@@ -210,10 +210,10 @@ def weakest_label(run: RunData) -> str | None:
             return None
         k = max(wrong, key=lambda key: wrong[key])
         v = labels[k]
-        top = max(range(len(v["actions"])), key=lambda a: v["actions"][a])
+        top, share = most_chosen(v)
         return (f"most of day {rec.day}'s wrong choices ({wrong[k]} of {total}) are on steps labelled {k}, "
                 f"{label_words(k)}: right at {fmt(v['accuracy'])} of its {v['steps']} steps, where it chose "
-                f"{ACTIONS[top]} at {100 * v['actions'][top] / v['steps']:.0f} %")
+                f"{ACTIONS[top]} at {100 * share:.0f} %")
     return None
 
 

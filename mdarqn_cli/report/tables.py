@@ -220,6 +220,13 @@ def _sim_rules_by_label() -> dict[str, str]:
     return {k: ", ".join(v) for k, v in out.items()}
 
 
+def most_chosen(label: dict[str, Any]) -> tuple[int, float]:
+    """The action chosen most on one label's steps (`evaluation.metrics.per_label`) and its share of them."""
+    counts = label["actions"]
+    top = max(range(len(counts)), key=lambda a: counts[a])
+    return top, counts[top] / label["steps"]
+
+
 def label_table(run: RunData) -> Table:
     """Per evaluated day: the fused greedy policy's accuracy on each kind of test label, and the action it chose
     most there (`evaluation.metrics.per_label`): which labels hold the day's accuracy down."""
@@ -238,8 +245,8 @@ def label_table(run: RunData) -> Table:
             if not v:
                 out.append(NA)
                 continue
-            top = max(range(len(v["actions"])), key=lambda a: v["actions"][a])
-            out.append(f"{fmt(v['accuracy'])}, {LETTERS[top]} {100 * v['actions'][top] / v['steps']:.0f} %")
+            top, share = most_chosen(v)
+            out.append(f"{fmt(v['accuracy'])}, {LETTERS[top]} {100 * share:.0f} %")
         return out
 
     rows = per_evaluated_day(run, len(cols), cells)
