@@ -123,3 +123,59 @@ def test_margin_observer_is_right_half_the_time_on_a_threshold_and_always_far_fr
     assert margin([on_edge, far], cfg, levels={"none": {}})["none"]["accuracy"] == 1.0
     # Seeded: the same figures again.
     assert margin([on_edge] * 50, cfg, seed=3, levels=noise) == margin([on_edge] * 50, cfg, seed=3, levels=noise)
+
+
+def test_in_an_empty_place_the_reward_leaves_every_wait_only_label_to_chance():
+    """Nobody to react, nothing moves: after waiting, looking and waving the next frames are the same, so the
+    three actions tie everywhere and choosing among them at random is right exactly a third of the time."""
+    from mdarqn_cli.cli.env import calibration_table
+    from mdarqn_cli.cli.main import app
+
+    args = ["env", "calibrate", "--steps", "4", "--ceiling-steps", "6", "--json", "--set", "env.sim.max_people=0"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    c = json.loads(result.output)["ceiling"]
+    assert c["steps"] == 6 and c["accuracy"] == 1.0
+    ties = c["reward_ties"]
+    assert ties["wait_only_states"] == 6 and ties["wave_as_wait"] == ties["look_as_wait"] == 1.0
+    assert ties["accuracy"] == pytest.approx(1 / 3, abs=1e-12)
+    table = calibration_table(json.loads(result.output))
+    assert "choosing at random among such ties: accuracy 0.333" in table
+    assert "after a wave 1.000, after a look 1.000" in table and max(map(len, table.splitlines())) <= 80
+
+
+def test_reward_ties_are_the_gestures_whose_next_frames_equal_waiting_s():
+    """On a peopled world: every tie holds wait; a gesture is tied exactly where replaying it from the same
+    state gives the frames waiting gives (checked here by replaying apart from the visitor); the accuracy
+    with ties broken at random lies between the ceiling and the ceiling less 2/3 of the wait-only share."""
+    import numpy as np
+
+    from mdarqn_cli.constants import LOOK, WAIT, WAVE
+    from mdarqn_cli.envs.sim.calibrate import NextFrames, ceiling, reward_ties, uniform_states
+
+    frames = NextFrames()
+    replayed: list[tuple[int, ...]] = []
+
+    def both(env, info):  # noqa: ANN001
+        frames(env, info)
+        if list(info["oracle"]["acceptable"]) != [WAIT]:
+            return
+        snap = env.snapshot()
+        grey = {}
+        for a in (WAVE, WAIT, LOOK):  # another order than the visitor's: the replays do not depend on it
+            grey[a] = env.step(a)[0]
+            env.restore(snap)
+        replayed.append(tuple(a for a in (WAIT, LOOK, WAVE)
+                              if all(np.array_equal(grey[a][m][:, 21:219, 61:259], grey[WAIT][m][:, 21:219, 61:259])
+                                     for m in ("gray", "depth"))))
+
+    infos = uniform_states(60, held_out_seeds(3, 6), render=True, visit=both)
+    ties = reward_ties(infos, frames)
+    assert frames.tied == replayed and ties["wait_only_states"] == len(replayed) > 5
+    assert all(t[0] == WAIT for t in frames.tied)
+    share = ties["wait_only_states"] / len(infos)
+    c = ceiling(infos)["accuracy"]
+    assert c - 2 / 3 * share - 1e-12 <= ties["accuracy"] <= c + 1e-12
+    # The walk is the one without the branches: the same labels step by step.
+    plain = uniform_states(60, held_out_seeds(3, 6), render=True)
+    assert [i["oracle"] for i in plain] == [i["oracle"] for i in infos]

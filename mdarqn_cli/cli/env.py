@@ -42,8 +42,9 @@ def calibrate(
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
     quiet: bool = QuietOption,
 ) -> None:
-    """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling, the
-    margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
+    """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling (and
+    what of it the reward leaves to chance: where only waiting is right but a gesture leaves the next frames
+    unchanged, a learner that bootstraps from frames cannot tell them apart), the margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
     with the oracle playing the later decisions and again with them at random (what day 1's data can show), on
     held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
     from mdarqn_cli.config import resolve
@@ -90,6 +91,13 @@ def calibration_table(r: dict) -> str:
     if c:
         lines += [f"ceiling (segmented picture, {c['steps']} steps)",
                   f"  accuracy {_v(c['accuracy'])} [>= 0.97]  TPR {_v(c['tpr'])}  FPR {_v(c['fpr'])} [<= 0.03]"]
+        ties = c.get("reward_ties")
+        if ties:
+            lines += [f"  only waiting right ({ties['wait_only_states']} states): the next frames are those "
+                      "after waiting",
+                      f"    after a wave {_v(ties['wave_as_wait'])}, after a look {_v(ties['look_as_wait'])}: "
+                      "the same reward, the same target",
+                      f"    choosing at random among such ties: accuracy {_v(ties['accuracy'])}   [ties left to chance]"]
     else:
         lines += ["ceiling               not measured (--ceiling-steps 0)"]
     if r.get("margin"):

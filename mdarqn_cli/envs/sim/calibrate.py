@@ -11,6 +11,10 @@ Everything runs on held-out world seeds (`held_out_seeds`), never the seeds camp
 - **Ceiling**: an observer with perfect perception of the rendered picture (who is in the crop is read
   from a segmentation pass, so occlusion by furniture and limbs counts; the cues of those seen are exact)
   applying the volunteers' rules, scored against the oracle, whose notion of "in view" is geometric.
+  On the same walk, **what the reward leaves to chance** (`NextFrames`, `reward_ties`): where only waiting
+  is right, how often a wave or a look leaves the next decision's frames exactly as waiting does (same
+  reward 0, same next state: a learner that bootstraps from the frames gets the same target for both), and
+  the ceiling observer's accuracy if it chose at random among those tied actions.
 - **Consistency** of reward and labels: the mean handshake reward where the label is handshake and where it
   is not, the mean 30-step return gain of the labelled action over waiting in look/wave states, and, in
   states whose best action is waiting (a photo, a conversation, nobody to engage), the gain of waiting over
@@ -278,6 +282,60 @@ class ReturnGains:
                     self.uniform_wait_only_over_look.append(waited - looked)
 
 
+class NextFrames:
+    """A rendered `uniform_states` visitor: at each state whose label is wait alone, the next decision's
+    frames after waiting, after looking and after waving, each played from one snapshot of the world.
+
+    `tied` holds, per such state, the actions among (wait, look, wave) whose next frames (the centre crop the
+    network acts on, grey and depth) are byte-identical to waiting's, wait included. There the three
+    rewards are 0 (paper V-C) and the next state looks the same, so a learner that bootstraps from the frames
+    (y = r + gamma max_a' Q(s', a'), eq. 1) gets the same target for a gesture as for waiting: the label is
+    right or wrong, but the reward cannot say which (README "Where the accuracy is lost")."""
+
+    def __init__(self) -> None:
+        from mdarqn_cli.data.augment import centre_box
+
+        self.box = centre_box()
+        self.tied: list[tuple[int, ...]] = []
+
+    def __call__(self, env, info: dict) -> None:  # noqa: ANN001 (SocialInteractionEnv)
+        from mdarqn_cli.constants import CROP, MODALITIES
+
+        if list(info["oracle"]["acceptable"]) != [WAIT]:
+            return
+        x0, y0 = self.box
+        snap = env.snapshot()
+        seen: dict[int, list[np.ndarray]] = {}
+        for a in (WAIT, LOOK, WAVE):
+            obs = env.step(a)[0]
+            seen[a] = [obs[m][:, y0:y0 + CROP, x0:x0 + CROP].copy() for m in MODALITIES]
+            env.restore(snap)
+        self.tied.append(tuple(a for a in (WAIT, LOOK, WAVE)
+                               if all(np.array_equal(x, y) for x, y in zip(seen[a], seen[WAIT], strict=True))))
+
+
+def reward_ties(infos: Sequence[dict], frames: NextFrames) -> dict:
+    """What the reward leaves to chance (`NextFrames`): of the states where only waiting is right, the share
+    whose next frames after a wave (after a look) are those after waiting, and the ceiling observer's accuracy
+    if it chose uniformly among the tied actions there (right with probability 1 / the number tied, where it
+    chose wait) and as before everywhere else: the accuracy a learner that sees perfectly can expect when
+    these rewards are all it has to break those ties."""
+    n = len(frames.tied)
+    hits, k = 0.0, 0
+    for i in infos:
+        right = int(i["ceiling"]["best"]) in i["oracle"]["acceptable"]
+        if list(i["oracle"]["acceptable"]) == [WAIT]:
+            hits += right / len(frames.tied[k])
+            k += 1
+        else:
+            hits += right
+    if k != n:
+        raise ValueError(f"reward_ties: {n} branched states for {k} wait-only states")  # a programming error
+    share = lambda a: sum(a in t for t in frames.tied) / n if n else None  # noqa: E731
+    return {"wait_only_states": n, "wave_as_wait": share(WAVE), "look_as_wait": share(LOOK),
+            "accuracy": hits / len(infos) if infos else None}
+
+
 def _se(v: list[float]) -> float | None:
     """Standard error of the mean."""
     return float(np.std(v) / np.sqrt(len(v))) if v else None
@@ -328,6 +386,10 @@ def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: Si
     report["consistency"] = consistency(infos, gains)
     report["margin"] = margin(infos, config, seed)
     tick("ceiling")
-    report["ceiling"] = ceiling(uniform_states(ceiling_steps, seeds, config, render=True,
-                                               failure_penalty=failure_penalty)) if ceiling_steps else None
+    report["ceiling"] = None
+    if ceiling_steps:
+        frames = NextFrames()
+        infos = uniform_states(ceiling_steps, seeds, config, render=True, failure_penalty=failure_penalty,
+                               visit=frames)
+        report["ceiling"] = {**ceiling(infos), "reward_ties": reward_ties(infos, frames)}
     return report
