@@ -44,7 +44,8 @@ def calibrate(
 ) -> None:
     """Is the world fair? Fixed policies' handshake ratios, the label mix, the visible-state ceiling (and
     what of it the reward leaves to chance: where only waiting is right but a gesture leaves the next frames
-    unchanged, a learner that bootstraps from frames cannot tell them apart), the margin (the ceiling's rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
+    unchanged, a learner that bootstraps from frames cannot tell them apart), the margin (the ceiling's
+    rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
     with the oracle playing the later decisions and again with them at random (what day 1's data can show), on
     held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
     from mdarqn_cli.config import resolve
@@ -97,7 +98,8 @@ def calibration_table(r: dict) -> str:
                       "after waiting",
                       f"    after a wave {_v(ties['wave_as_wait'])}, after a look {_v(ties['look_as_wait'])}: "
                       "the same reward, the same target",
-                      f"    choosing at random among such ties: accuracy {_v(ties['accuracy'])}   [ties left to chance]"]
+                      f"    choosing at random among such ties: accuracy {_v(ties['accuracy'])}"
+                      "   [ties left to chance]"]
     else:
         lines += ["ceiling               not measured (--ceiling-steps 0)"]
     if r.get("margin"):
