@@ -70,3 +70,36 @@ def assert_ranking_agrees_with_greedy(test_metrics: dict) -> None:
         for med, rate in ((rk["margin_acceptable"], m["tpr"]), (rk["margin_other"], m["fpr"])):
             if med is not None and rate is not None and med != 0:
                 assert rate >= 0.5 if med > 0 else rate <= 0.5, (name, med, rate)
+
+
+def assert_reward_ties_agree(run: Path, day: int = 1) -> int:
+    """A campaign's test set and one evaluated day: the steps the reward leaves to chance agree with the labels,
+    which are recorded apart from them. Every step where only waiting is right, and no other, records its tied
+    actions, wait first, among wait, look and wave; the test set stage's `ceiling.reward_ties` counts those steps
+    and shares, with its accuracy between the ceiling and the ceiling less 2/3 of their share; each network's
+    `reward_ties` counts the steps with a tied gesture, and its tied gestures chosen are among its look and wave
+    choices on the wait-only label. Returns how many wait-only steps the test set has."""
+    import json
+
+    from mdarqn_cli.data.logs import InteractionLogReader
+
+    recs = InteractionLogReader(run / "testset" / "testset.mcap").records()
+    assert all("reward_ties" in (r.get("extra") or {}) for r in recs)
+    ties = [r["extra"]["reward_ties"] for r in recs]
+    wait_only = [list(r["oracle"]["acceptable"]) == [0] for r in recs]
+    assert [t is not None for t in ties] == wait_only
+    assert all(t[0] == 0 and set(t) <= {0, 1, 2} and len(set(t)) == len(t) for t in ties if t is not None)
+    n = sum(wait_only)
+    c = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]
+    rt = c["reward_ties"]
+    assert rt["wait_only_states"] == n
+    if n:
+        assert rt["wave_as_wait"] == pytest.approx(sum(2 in t for t in ties if t) / n)
+        assert rt["look_as_wait"] == pytest.approx(sum(1 in t for t in ties if t) / n)
+    assert c["accuracy"] - 2 / 3 * n / len(recs) - 1e-12 <= rt["accuracy"] <= c["accuracy"] + 1e-12
+    m = json.loads((run / f"day_{day:02d}" / "evaluate" / "metrics.json").read_text())
+    for name, v in m["test"].items():
+        assert v["reward_ties"]["steps"] == sum(bool(set(t) - {0}) for t in ties if t), name
+        ww = v["per_label"].get("W:W", {"actions": [0, 0, 0, 0]})
+        assert v["reward_ties"]["chosen"] <= ww["actions"][1] + ww["actions"][2], name
+    return n

@@ -170,12 +170,28 @@ def test_reward_ties_are_the_gestures_whose_next_frames_equal_waiting_s():
                                      for m in ("gray", "depth"))))
 
     infos = uniform_states(60, held_out_seeds(3, 6), render=True, visit=both)
-    ties = reward_ties(infos, frames)
-    assert frames.tied == replayed and ties["wait_only_states"] == len(replayed) > 5
-    assert all(t[0] == WAIT for t in frames.tied)
+    ties = reward_ties([i["oracle"]["acceptable"] for i in infos], [i["ceiling"]["best"] for i in infos],
+                       frames.tied)
+    assert len(frames.tied) == len(infos)
+    assert [t for t in frames.tied if t is not None] == replayed and ties["wait_only_states"] == len(replayed) > 5
+    assert all(t[0] == WAIT for t in replayed)
     share = ties["wait_only_states"] / len(infos)
     c = ceiling(infos)["accuracy"]
     assert c - 2 / 3 * share - 1e-12 <= ties["accuracy"] <= c + 1e-12
     # The walk is the one without the branches: the same labels step by step.
     plain = uniform_states(60, held_out_seeds(3, 6), render=True)
     assert [i["oracle"] for i in plain] == [i["oracle"] for i in infos]
+
+
+def test_reward_ties_by_hand():
+    """Three steps: a handshake step the observer gets right, a wait-only step with all three tied (wait chosen:
+    1/3 right), a wait-only step with only wave tied (wait chosen: 1/2). Accuracy (1 + 1/3 + 1/2) / 3."""
+    from mdarqn_cli.constants import HANDSHAKE, LOOK, WAIT, WAVE
+    from mdarqn_cli.envs.sim.calibrate import reward_ties
+
+    r = reward_ties([[HANDSHAKE], [WAIT], [WAIT]], [HANDSHAKE, WAIT, WAIT], [None, (WAIT, LOOK, WAVE), (WAIT, WAVE)])
+    assert r == {"wait_only_states": 2, "wave_as_wait": 1.0, "look_as_wait": 0.5,
+                 "accuracy": pytest.approx((1 + 1 / 3 + 1 / 2) / 3)}
+    assert reward_ties([[WAIT]], [WAVE], [(WAIT,)])["accuracy"] == 0.0  # a wrong observer stays wrong
+    with pytest.raises(ValueError, match="tied actions"):
+        reward_ties([[WAIT]], [WAIT], [None])

@@ -1,7 +1,8 @@
 """Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class; how well a network's
 handshake values rank the steps where a handshake is acceptable (`handshake_ranking`), which shows a learnt cue
-before the greedy policy acts on it (issue 11); and the accuracy on each kind of label (`per_label`), which shows
-which labels hold the accuracy down."""
+before the greedy policy acts on it (issue 11); the accuracy on each kind of label (`per_label`), which shows
+which labels hold the accuracy down; and how many wrong choices are gestures the reward cannot tell from waiting
+(`tied_choices`)."""
 
 from __future__ import annotations
 
@@ -133,3 +134,19 @@ def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
             counts[chosen[i]] += 1
         out[key] = {"steps": len(idx), "accuracy": sum(counts[a] for a in acc_set) / len(idx), "actions": counts}
     return out
+
+
+def tied_choices(chosen: Sequence[int], ties: Sequence[Sequence[int] | None]) -> dict[str, int]:
+    """Wrong choices the reward cannot tell from right ones: `ties` holds per test step the actions whose next
+    frames are those after waiting where only waiting is right (the test set's `extra.reward_ties`, wait first),
+    None elsewhere. Returns the steps with a gesture among them (`steps`) and how many of them `chosen` answered
+    with such a gesture (`chosen`): wrong by the label, yet given waiting's reward and next state."""
+    chosen = [int(c) for c in chosen]
+    if len(chosen) != len(ties):
+        raise ValueError("chosen and ties differ in length")
+    steps = hits = 0
+    for c, t in zip(chosen, ties, strict=True):
+        gestures = set(t or ()) - {0}
+        steps += bool(gestures)
+        hits += c in gestures
+    return {"steps": steps, "chosen": hits}

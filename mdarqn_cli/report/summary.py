@@ -96,7 +96,10 @@ def summary_line(s: dict[str, Any]) -> str:
         parts += [f"best constant ({_letter(best['action'])}) accuracy {fmt(best['accuracy'])}",
                   f"always-wait accuracy {fmt(b['always_wait']['accuracy'])}"]
     c = s["ceiling"]
-    parts.append(f"ceiling accuracy {fmt(c.get('accuracy'))}" if c else f"ceiling {NOT_MEASURED}")
+    ties = (c or {}).get("reward_ties") or {}
+    parts.append((f"ceiling accuracy {fmt(c.get('accuracy'))}"
+                  + (f" ({fmt(ties['accuracy'])} with the reward's ties at random)" if ties.get("accuracy") is not None
+                     else "")) if c else f"ceiling {NOT_MEASURED}")
     p = s["paper"]
     differs = f" (paper setting; this campaign: {', '.join(p['differs'])})" if p["differs"] else ""
     parts.append(f"paper {p['model']}: {_four(p, fmt_paper)}{differs}")
@@ -163,6 +166,9 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     weakest = weakest_label(run)
     if weakest:
         detail.append(weakest)
+    blind = reward_blind(run)
+    if blind:
+        detail.append(blind)
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
             + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
@@ -217,6 +223,26 @@ def weakest_label(run: RunData) -> str | None:
     return None
 
 
+def reward_blind(run: RunData) -> str | None:
+    """How many of the last evaluated day's wrong fused choices the reward cannot tell from right ones
+    (`evaluation.metrics.tied_choices`): gestures where only waiting is right and the next frames are those after
+    waiting, beside the test set's ceiling with those ties at random. None when no evaluated day recorded it (test
+    sets made before they were), or none of its wrong choices is one."""
+    for rec in reversed(run.days):
+        fused = ((rec.evaluate or {}).get("test") or {}).get("fused") or {}
+        ties = fused.get("reward_ties")
+        if ties is None:
+            continue
+        wrong = round(fused["steps"] * (1 - fused["accuracy"]))
+        if not ties["chosen"]:
+            return None
+        ceiling = ((_ceiling(run) or {}).get("reward_ties") or {}).get("accuracy")
+        return (f"{ties['chosen']} of day {rec.day}'s {wrong} wrong choices are gestures where only waiting is right "
+                "and the next frames are those after waiting, so the reward cannot tell them from waiting"
+                + (f" (the ceiling with such ties at random: {fmt(ceiling)})" if ceiling is not None else ""))
+    return None
+
+
 #: `fusion_veto`: a stream alone offers a hand at this share of the test set's handshake-acceptable steps at least,
 #: and the fused policy at under half its share.
 VETO_TPR = 0.3
@@ -255,6 +281,8 @@ def reference_accuracies(s: dict[str, Any]) -> dict[str, float]:
         out["always wait (W)"] = b["always_wait"]["accuracy"]
     if c and c.get("accuracy") is not None:
         out["the visible-state ceiling"] = float(c["accuracy"])
+    if c and (c.get("reward_ties") or {}).get("accuracy") is not None:
+        out["the ceiling, the reward's ties at random"] = float(c["reward_ties"]["accuracy"])
     if p.get("accuracy") is not None:
         out[f"the paper ({p['model']})"] = p["accuracy"]
     return out
@@ -277,6 +305,10 @@ def summary_table(s: dict[str, Any]) -> Table:
     c = s["ceiling"]
     rows.append(["Visible-state ceiling of the world",
                  *([fmt(c.get(k)) for k in METRICS[:3]] if c else [NOT_MEASURED] * 3), NOT_MEASURED])
+    ties = (c or {}).get("reward_ties")
+    if ties:  # the ties are all on steps where only waiting is right: TPR and FPR are the ceiling's
+        rows.append(["The ceiling, the reward's ties at random", fmt(ties.get("accuracy")), fmt(c.get("tpr")),
+                     fmt(c.get("fpr")), NOT_MEASURED])
     p = s["paper"]
     label = f"Paper, Table I: {p['model']}" + (f" (its setting; this campaign: {', '.join(p['differs'])})"
                                                if p["differs"] else "")
@@ -286,7 +318,11 @@ def summary_table(s: dict[str, Any]) -> Table:
             "steps whose greedy fused action is acceptable; TPR / FPR = handshake chosen on steps where it is / "
             "is not acceptable; handshake ratio = successful / attempted handshakes acting live. A constant "
             "action is judged on the same labels (its TPR and FPR are 1 for S, 0 otherwise); the ceiling is "
-            "the world's visible-state ceiling as the test set stage measured it (DESIGN.md section 5). "
+            "the world's visible-state ceiling as the test set stage measured it (DESIGN.md section 5); "
+            "'the reward's ties at random' is that ceiling where, at steps where only waiting is right, it chooses "
+            "at random among waiting and the gestures whose next frames are those after waiting: those earn the "
+            "same reward and lead to the same-looking state, so a learner that bootstraps from frames cannot tell "
+            "them apart (README 'Where the accuracy is lost'). "
             "Actions: W wait, L look, H wave, S handshake (the paper's letters). Paper: Qureshi et al. (ICRA "
             "2017) section VI, percent there, shares here.")
     return Table("Where this campaign stands: its last evaluated day beside the baselines and the paper", cols,

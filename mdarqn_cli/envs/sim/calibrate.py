@@ -282,58 +282,63 @@ class ReturnGains:
                     self.uniform_wait_only_over_look.append(waited - looked)
 
 
-class NextFrames:
-    """A rendered `uniform_states` visitor: at each state whose label is wait alone, the next decision's
-    frames after waiting, after looking and after waving, each played from one snapshot of the world.
+def tied_with_waiting(env) -> tuple[int, ...]:  # noqa: ANN001 (a rendering SocialInteractionEnv)
+    """The actions among (wait, look, wave) whose next decision's frames, each played from the current state
+    (one snapshot, restored after each), are byte-identical to those after waiting: the centre crop the network
+    acts on, grey and depth. Wait is always among them; the world is left as it was."""
+    from mdarqn_cli.constants import CROP, MODALITIES
+    from mdarqn_cli.data.augment import centre_box
 
-    `tied` holds, per such state, the actions among (wait, look, wave) whose next frames (the centre crop the
-    network acts on, grey and depth) are byte-identical to waiting's, wait included. There the three
-    rewards are 0 (paper V-C) and the next state looks the same, so a learner that bootstraps from the frames
-    (y = r + gamma max_a' Q(s', a'), eq. 1) gets the same target for a gesture as for waiting: the label is
-    right or wrong, but the reward cannot say which (README "Where the accuracy is lost")."""
+    x0, y0 = centre_box()
+    snap = env.snapshot()
+    seen: dict[int, list[np.ndarray]] = {}
+    for a in (WAIT, LOOK, WAVE):
+        obs = env.step(a)[0]
+        seen[a] = [obs[m][:, y0:y0 + CROP, x0:x0 + CROP].copy() for m in MODALITIES]
+        env.restore(snap)
+    return tuple(a for a in (WAIT, LOOK, WAVE)
+                 if all(np.array_equal(x, y) for x, y in zip(seen[a], seen[WAIT], strict=True)))
+
+
+class NextFrames:
+    """A rendered `uniform_states` visitor: per visited state, `tied_with_waiting` where the label is wait
+    alone, None elsewhere (`tied`, in the walk's order).
+
+    There the three rewards are 0 (paper V-C) and a tied gesture's next state looks as waiting's does, so a
+    learner that bootstraps from the frames (y = r + gamma max_a' Q(s', a'), eq. 1) gets the same target for it
+    as for waiting: the label is right or wrong, but the reward cannot say which (README "Where the accuracy is
+    lost")."""
 
     def __init__(self) -> None:
-        from mdarqn_cli.data.augment import centre_box
-
-        self.box = centre_box()
-        self.tied: list[tuple[int, ...]] = []
+        self.tied: list[tuple[int, ...] | None] = []
 
     def __call__(self, env, info: dict) -> None:  # noqa: ANN001 (SocialInteractionEnv)
-        from mdarqn_cli.constants import CROP, MODALITIES
-
-        if list(info["oracle"]["acceptable"]) != [WAIT]:
-            return
-        x0, y0 = self.box
-        snap = env.snapshot()
-        seen: dict[int, list[np.ndarray]] = {}
-        for a in (WAIT, LOOK, WAVE):
-            obs = env.step(a)[0]
-            seen[a] = [obs[m][:, y0:y0 + CROP, x0:x0 + CROP].copy() for m in MODALITIES]
-            env.restore(snap)
-        self.tied.append(tuple(a for a in (WAIT, LOOK, WAVE)
-                               if all(np.array_equal(x, y) for x, y in zip(seen[a], seen[WAIT], strict=True))))
+        self.tied.append(tied_with_waiting(env) if list(info["oracle"]["acceptable"]) == [WAIT] else None)
 
 
-def reward_ties(infos: Sequence[dict], frames: NextFrames) -> dict:
-    """What the reward leaves to chance (`NextFrames`): of the states where only waiting is right, the share
-    whose next frames after a wave (after a look) are those after waiting, and the ceiling observer's accuracy
-    if it chose uniformly among the tied actions there (right with probability 1 / the number tied, where it
-    chose wait) and as before everywhere else: the accuracy a learner that sees perfectly can expect when
-    these rewards are all it has to break those ties."""
-    n = len(frames.tied)
-    hits, k = 0.0, 0
-    for i in infos:
-        right = int(i["ceiling"]["best"]) in i["oracle"]["acceptable"]
-        if list(i["oracle"]["acceptable"]) == [WAIT]:
-            hits += right / len(frames.tied[k])
-            k += 1
+def reward_ties(acceptable: Sequence[Sequence[int]], observer: Sequence[int],
+                tied: Sequence[Sequence[int] | None]) -> dict:
+    """What the reward leaves to chance: of the steps where only waiting is right, how many there are, the share
+    whose next frames after a wave (after a look) are those after waiting (`tied`: per step the tied actions,
+    None elsewhere), and the accuracy of `observer`'s choices (the ceiling observer's) if it chose uniformly
+    among the tied actions there (right with probability 1 / the number tied, where it chose wait) and as
+    before everywhere else: the accuracy a learner that sees perfectly can expect when these rewards are all it
+    has to break those ties."""
+    if not len(acceptable) == len(observer) == len(tied):
+        raise ValueError("acceptable, observer and tied differ in length")
+    hits, ties = 0.0, []
+    for acc, choice, t in zip(acceptable, observer, tied, strict=True):
+        right = int(choice) in acc
+        if list(acc) == [WAIT]:
+            if not t or WAIT not in t:
+                raise ValueError("a step where only waiting is right needs its tied actions, wait among them")
+            ties.append(t)
+            hits += right / len(t)
         else:
             hits += right
-    if k != n:
-        raise ValueError(f"reward_ties: {n} branched states for {k} wait-only states")  # a programming error
-    share = lambda a: sum(a in t for t in frames.tied) / n if n else None  # noqa: E731
-    return {"wait_only_states": n, "wave_as_wait": share(WAVE), "look_as_wait": share(LOOK),
-            "accuracy": hits / len(infos) if infos else None}
+    share = lambda a: sum(a in t for t in ties) / len(ties) if ties else None  # noqa: E731
+    return {"wait_only_states": len(ties), "wave_as_wait": share(WAVE), "look_as_wait": share(LOOK),
+            "accuracy": hits / len(acceptable) if len(acceptable) else None}
 
 
 def _se(v: list[float]) -> float | None:
@@ -391,5 +396,6 @@ def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: Si
         frames = NextFrames()
         infos = uniform_states(ceiling_steps, seeds, config, render=True, failure_penalty=failure_penalty,
                                visit=frames)
-        report["ceiling"] = {**ceiling(infos), "reward_ties": reward_ties(infos, frames)}
+        report["ceiling"] = {**ceiling(infos), "reward_ties": reward_ties(
+            [i["oracle"]["acceptable"] for i in infos], [i["ceiling"]["best"] for i in infos], frames.tied)}
     return report

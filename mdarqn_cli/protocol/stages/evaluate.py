@@ -2,7 +2,8 @@
 
 Accuracy, TPR and FPR of the greedy fused action and of each stream alone on the test set, with how well each
 one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins) and its
-accuracy on each kind of label (`per_label`: which labels hold the accuracy down); the handshake
+accuracy on each kind of label (`per_label`: which labels hold the accuracy down) and its wrong choices that
+the reward cannot tell from waiting (`reward_ties`, where the test set recorded them); the handshake
 ratio of the greedy policy acting live (epsilon 0, attention steering) in held-out simulated scenes,
 the same scenes every day so that days compare; a few Fig. 3-style attention overlays.
 """
@@ -15,7 +16,7 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, per_label, table1_metrics
+from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, per_label, table1_metrics, tied_choices
 from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
 from mdarqn_cli.seeding import episode_seed, rng_for
 
@@ -39,6 +40,7 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Greedy decisions on every test step; Table I metrics per stream and fused; overlay panels of the
     first correct and the first wrong decisions (half each where both exist, Fig. 3 and 4)."""
     from mdarqn_cli.data.logs import InteractionLogReader
+    from mdarqn_cli.errors import DataError
     from mdarqn_cli.protocol.stages.testset import LOG
 
     cfg = ctx.cfg
@@ -66,6 +68,14 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     chosen = {k: [int(a) for a in q.argmax(1)] for k, q in q_all.items()}
     metrics = {k: {**table1_metrics(chosen[k], acceptable), "handshake_ranking": handshake_ranking(q, acceptable),
                    "per_label": per_label(chosen[k], acceptable, best)} for k, q in q_all.items()}
+    if all("reward_ties" in (r.get("extra") or {}) for r in records):  # test sets made before FORMAT 3 lack them
+        ties = [r["extra"]["reward_ties"] for r in records]
+        for t in ties:
+            if t is not None and not (isinstance(t, list) and t[:1] == [0] and set(t) <= {0, 1, 2}):
+                raise DataError(f"{ctx.input('testset') / LOG}: a step's extra.reward_ties is {t!r}, not wait "
+                                "followed by look and/or wave")
+        for k in metrics:
+            metrics[k]["reward_ties"] = tied_choices(chosen[k], ties)
     q = q_all["fused"]
     panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
     return metrics, panels
