@@ -98,8 +98,17 @@ def assert_reward_ties_agree(run: Path, day: int = 1) -> int:
         assert rt["look_as_wait"] == pytest.approx(sum(1 in t for t in ties if t) / n)
     assert c["accuracy"] - 2 / 3 * n / len(recs) - 1e-12 <= rt["accuracy"] <= c["accuracy"] + 1e-12
     m = json.loads((run / f"day_{day:02d}" / "evaluate" / "metrics.json").read_text())
+    tied_steps = sum(bool(set(t) - {0}) for t in ties if t)
     for name, v in m["test"].items():
-        assert v["reward_ties"]["steps"] == sum(bool(set(t) - {0}) for t in ties if t), name
+        rt = v["reward_ties"]
+        assert rt["steps"] == tied_steps and rt["untied_steps"] == len(recs) - tied_steps, name
         ww = v["per_label"].get("W:W", {"actions": [0, 0, 0, 0]})
-        assert v["reward_ties"]["chosen"] <= ww["actions"][1] + ww["actions"][2], name
+        assert rt["chosen"] <= ww["actions"][1] + ww["actions"][2], name
+        # right choices on the tied steps are waits there: at most the tied steps less the tied gestures chosen
+        untied_right = rt["untied_steps"] * (rt["untied_accuracy"] or 0.0)
+        assert -1e-9 <= v["steps"] * v["accuracy"] - untied_right <= tied_steps - rt["chosen"] + 1e-9, name
+    from mdarqn_cli.evaluation.baselines import test_set_baselines
+
+    free = test_set_baselines(run / "testset" / "testset.mcap")["untied"]
+    assert (free["steps"] if free else 0) == len(recs) - tied_steps
     return n

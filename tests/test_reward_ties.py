@@ -39,10 +39,18 @@ def test_a_campaign_records_the_reward_s_ties_and_its_report_says_what_they_cost
     from mdarqn_cli.report.summary import reward_blind
 
     chosen = json.loads((run / "day_01" / "evaluate" / "metrics.json").read_text())["test"]["fused"]["reward_ties"]
-    clause = reward_blind(read_run(run))
+    from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS
+    from mdarqn_cli.report.summary import campaign_summary
+
+    base = campaign_summary(read_run(run))["baselines"]
+    clause = reward_blind(read_run(run), base)
     assert (clause is None) == (chosen["chosen"] == 0)
     if clause:
         assert clause.startswith(f"{chosen['chosen']} of day 1's ")
+        best = base["untied"]["best_constant"]
+        assert clause.endswith(f"on the {chosen['untied_steps']} test steps without such a tie its accuracy is "
+                               f"{chosen['untied_accuracy']:.3f} against {best['accuracy']:.3f} for the best constant "
+                               f"action there ({ACTION_LETTERS[ACTIONS.index(best['action'])]} {best['action']})")
 
 
 def test_tied_choices_by_hand():
@@ -52,9 +60,12 @@ def test_tied_choices_by_hand():
 
     from mdarqn_cli.evaluation.metrics import tied_choices
 
-    assert tied_choices([3, 2, 2, 0], [None, [0, 1, 2], [0], [0, 2]]) == {"steps": 2, "chosen": 1}
+    acceptable = [[3], [0], [0], [0]]
+    assert tied_choices([3, 2, 2, 0], acceptable, [None, [0, 1, 2], [0], [0, 2]]) == {
+        "steps": 2, "chosen": 1, "untied_steps": 2, "untied_accuracy": 0.5}  # right at the handshake, not the wave
+    assert tied_choices([0], [[0]], [[0, 1]])["untied_accuracy"] is None  # no step without a tie
     with pytest.raises(ValueError, match="differ in length"):
-        tied_choices([0], [])
+        tied_choices([0], [[0]], [])
 
 
 def test_the_verdict_counts_wrong_choices_the_reward_cannot_tell_from_waiting(tmp_path):
@@ -71,17 +82,21 @@ def test_the_verdict_counts_wrong_choices_the_reward_cannot_tell_from_waiting(tm
     write_evaluate(root, 2, 0.5, 0.0, 0.0, 0, 0)  # 8 steps: 4 wrong
     m = root / "day_02" / "evaluate" / "metrics.json"
     metrics = json.loads(m.read_text())
-    metrics["test"]["fused"]["reward_ties"] = {"steps": 5, "chosen": 3}
+    metrics["test"]["fused"]["reward_ties"] = {"steps": 5, "chosen": 3, "untied_steps": 3, "untied_accuracy": 1 / 3}
     m.write_text(json.dumps(metrics))
     done(root / "testset", 0, {"ceiling": {"accuracy": 1.0, "tpr": 1.0, "fpr": 0.0, "reward_ties": {
         "wait_only_states": 6, "wave_as_wait": 0.8, "look_as_wait": 1.0, "accuracy": 0.8}}})
     run = read_run(root)
-    assert reward_blind(run) == ("3 of day 2's 4 wrong choices are gestures where only waiting is right and the next "
-                                 "frames are those after waiting, so the reward cannot tell them from waiting (the "
-                                 "ceiling with such ties at random: 0.800)")
+    expected = ("3 of day 2's 4 wrong choices are gestures where only waiting is right and the next frames are "
+                "those after waiting, so the reward cannot tell them from waiting (the ceiling with such ties at "
+                "random: 0.800)")
+    assert reward_blind(run) == expected
+    base = {"untied": {"best_constant": {"action": "look", "accuracy": 2 / 3}}}
+    assert reward_blind(run, base) == expected + ("; on the 3 test steps without such a tie its accuracy is 0.333 "
+                                                  "against 0.667 for the best constant action there (L look)")
     s = campaign_summary(run)
     assert "ceiling accuracy 1.000 (0.800 with the reward's ties at random)" in summary_line(s)
     assert summary_table(s).row("The ceiling, the reward's ties at random")["Accuracy"] == "0.800"
-    metrics["test"]["fused"]["reward_ties"] = {"steps": 5, "chosen": 0}
+    metrics["test"]["fused"]["reward_ties"] = {"steps": 5, "chosen": 0, "untied_steps": 3, "untied_accuracy": 1.0}
     m.write_text(json.dumps(metrics))
     assert reward_blind(read_run(root)) is None

@@ -31,11 +31,22 @@ def baselines(acceptable_sets: Sequence[Sequence[int]]) -> dict[str, Any]:
 
 
 def test_set_baselines(log: str | Path) -> dict[str, Any] | None:
-    """`baselines` of a campaign's test set log (`run/testset/testset.mcap`); None when it is absent."""
+    """`baselines` of a campaign's test set log (`run/testset/testset.mcap`); None when it is absent. Where the log
+    records the reward's ties (testset FORMAT 3), `untied` holds the same on the steps without one (None if none)."""
     p = Path(log)
     if not p.is_file():
         return None
     from mdarqn_cli.data.logs import InteractionLogReader
 
     records = InteractionLogReader(p).records()
-    return baselines([list(r["oracle"]["acceptable"]) for r in records]) if records else None
+    if not records:
+        return None
+    acceptable = [list(r["oracle"]["acceptable"]) for r in records]
+    out = baselines(acceptable)
+    if all("reward_ties" in (r.get("extra") or {}) for r in records):  # test sets made before they were lack them
+        from mdarqn_cli.evaluation.metrics import untied
+
+        free = [acc for acc, f in zip(acceptable, untied([r["extra"]["reward_ties"] for r in records]), strict=True)
+                if f]
+        out["untied"] = baselines(free) if free else None
+    return out

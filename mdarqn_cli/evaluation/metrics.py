@@ -136,17 +136,25 @@ def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
     return out
 
 
-def tied_choices(chosen: Sequence[int], ties: Sequence[Sequence[int] | None]) -> dict[str, int]:
+def untied(ties: Sequence[Sequence[int] | None]) -> list[bool]:
+    """Per test step, whether no gesture ties with waiting there (`tied_choices`): the steps where the reward can
+    tell every acceptable choice from every other."""
+    return [not (set(t or ()) - {0}) for t in ties]
+
+
+def tied_choices(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
+                 ties: Sequence[Sequence[int] | None]) -> dict[str, int | float | None]:
     """Wrong choices the reward cannot tell from right ones: `ties` holds per test step the actions whose next
     frames are those after waiting where only waiting is right (the test set's `extra.reward_ties`, wait first),
-    None elsewhere. Returns the steps with a gesture among them (`steps`) and how many of them `chosen` answered
-    with such a gesture (`chosen`): wrong by the label, yet given waiting's reward and next state."""
+    None elsewhere. Returns the steps with a gesture among them (`steps`), how many of them `chosen` answered with
+    such a gesture (`chosen`: wrong by the label, yet given waiting's reward and next state), and the accuracy of
+    `chosen` on the other steps (`untied_steps`, `untied_accuracy`: where the reward can teach the label)."""
     chosen = [int(c) for c in chosen]
-    if len(chosen) != len(ties):
-        raise ValueError("chosen and ties differ in length")
-    steps = hits = 0
-    for c, t in zip(chosen, ties, strict=True):
-        gestures = set(t or ()) - {0}
-        steps += bool(gestures)
-        hits += c in gestures
-    return {"steps": steps, "chosen": hits}
+    if not len(chosen) == len(acceptable) == len(ties):
+        raise ValueError("chosen, acceptable and ties differ in length")
+    free = untied(ties)
+    hits = sum(c in set(t or ()) - {0} for c, t in zip(chosen, ties, strict=True))
+    right = sum(c in acc for c, acc, f in zip(chosen, acceptable, free, strict=True) if f)
+    n = sum(free)
+    return {"steps": len(chosen) - n, "chosen": hits, "untied_steps": n,
+            "untied_accuracy": right / n if n else None}

@@ -166,7 +166,7 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     weakest = weakest_label(run)
     if weakest:
         detail.append(weakest)
-    blind = reward_blind(run)
+    blind = reward_blind(run, base)
     if blind:
         detail.append(blind)
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
@@ -223,11 +223,12 @@ def weakest_label(run: RunData) -> str | None:
     return None
 
 
-def reward_blind(run: RunData) -> str | None:
+def reward_blind(run: RunData, base: dict[str, Any] | None = None) -> str | None:
     """How many of the last evaluated day's wrong fused choices the reward cannot tell from right ones
     (`evaluation.metrics.tied_choices`): gestures where only waiting is right and the next frames are those after
-    waiting, beside the test set's ceiling with those ties at random. None when no evaluated day recorded it (test
-    sets made before they were), or none of its wrong choices is one."""
+    waiting, beside the test set's ceiling with those ties at random; and, with `base` (`campaign_summary`'s
+    baselines), the day's accuracy on the steps without such a tie against the best constant action's there. None
+    when no evaluated day recorded it (test sets made before they were), or none of its wrong choices is one."""
     for rec in reversed(run.days):
         fused = ((rec.evaluate or {}).get("test") or {}).get("fused") or {}
         ties = fused.get("reward_ties")
@@ -237,9 +238,16 @@ def reward_blind(run: RunData) -> str | None:
         if not ties["chosen"]:
             return None
         ceiling = ((_ceiling(run) or {}).get("reward_ties") or {}).get("accuracy")
-        return (f"{ties['chosen']} of day {rec.day}'s {wrong} wrong choices are gestures where only waiting is right "
+        text = (f"{ties['chosen']} of day {rec.day}'s {wrong} wrong choices are gestures where only waiting is right "
                 "and the next frames are those after waiting, so the reward cannot tell them from waiting"
                 + (f" (the ceiling with such ties at random: {fmt(ceiling)})" if ceiling is not None else ""))
+        free = (base or {}).get("untied")
+        if free and ties.get("untied_accuracy") is not None:
+            best = free["best_constant"]
+            text += (f"; on the {ties['untied_steps']} test steps without such a tie its accuracy is "
+                     f"{fmt(ties['untied_accuracy'])} against {fmt(best['accuracy'])} for the best constant action "
+                     f"there ({_letter(best['action'])})")
+        return text
     return None
 
 

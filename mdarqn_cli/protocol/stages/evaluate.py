@@ -75,7 +75,7 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
                 raise DataError(f"{ctx.input('testset') / LOG}: a step's extra.reward_ties is {t!r}, not wait "
                                 "followed by look and/or wave")
         for k in metrics:
-            metrics[k]["reward_ties"] = tied_choices(chosen[k], ties)
+            metrics[k]["reward_ties"] = tied_choices(chosen[k], acceptable, ties)
     q = q_all["fused"]
     panels = _overlays(ctx, reader, records, chosen["fused"], acceptable, q, att_last)
     return metrics, panels
