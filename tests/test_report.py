@@ -432,7 +432,7 @@ def test_the_sweep_report_states_the_ordering_found_beside_the_papers(tmp_path):
     assert ordering(members[:1]) is None  # one row: nothing to order
 
 
-def write_testset(run: Path, acceptable: list[list[int]], ceiling: float) -> None:
+def write_testset(run: Path, acceptable: list[list[int]], ceiling: float, ties: float | None = None) -> None:
     """A real test-set log (MCAP) whose oracle labels are `acceptable`, and its DONE.json with the ceiling."""
     from mdarqn_cli.data.logs import InteractionLogWriter
 
@@ -443,7 +443,8 @@ def write_testset(run: Path, acceptable: list[list[int]], ceiling: float) -> Non
                    "oracle": {"acceptable": acc, "best": acc[0]}, "rewards": [0.0] * 4, "handshake": None,
                    "logged_only": False}
             w.write_step(rec, np.zeros((8, 240, 320), np.uint8), np.zeros((8, 240, 320), np.uint16))
-    (run / "testset" / "DONE.json").write_text(json.dumps({"metrics": {"ceiling": {"accuracy": ceiling}}}))
+    c = {"accuracy": ceiling} if ties is None else {"accuracy": ceiling, "reward_ties": {"accuracy": ties}}
+    (run / "testset" / "DONE.json").write_text(json.dumps({"metrics": {"ceiling": c}}))
 
 
 def test_the_sweep_report_puts_the_baselines_beside_table1(tmp_path):
@@ -455,9 +456,10 @@ def test_the_sweep_report_puts_the_baselines_beside_table1(tmp_path):
     md = report_sweep(sweep).with_suffix(".md").read_text()
     assert ("Baselines. Accuracy on the members' test set: best constant (L look) 0.750, always-wait 0.500, "
             "ceiling 0.970.") in md
-    write_testset(sweep / "mdqn_s0", [[0], [0], [0], [1]], 0.9)  # another test set: named apart
+    write_testset(sweep / "mdqn_s0", [[0], [0], [0], [1]], 0.9, ties=0.6)  # another test set: named apart
     md = report_sweep(sweep).with_suffix(".md").read_text()
-    assert "best constant (W wait) 0.750, always-wait 0.750, ceiling 0.900 (mdqn_s0)" in md
+    assert ("best constant (W wait) 0.750, always-wait 0.750, ceiling 0.900 (0.600 with the reward's ties at "
+            "random) (mdqn_s0)") in md
     assert "best constant (L look) 0.750, always-wait 0.500, ceiling 0.970 (aug_s0)" in md
 
 

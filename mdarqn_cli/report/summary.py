@@ -117,6 +117,9 @@ def sweep_baselines(runs: list[RunData]) -> str | None:
             continue
         best = b["best_constant"]
         ceiling = fmt(c.get("accuracy")) if c else NOT_MEASURED
+        ties = ((c or {}).get("reward_ties") or {}).get("accuracy")
+        if ties is not None:
+            ceiling += f" ({fmt(ties)} with the reward's ties at random)"
         text = (f"best constant ({_letter(best['action'])}) {fmt(best['accuracy'])}, always-wait "
                 f"{fmt(b['always_wait']['accuracy'])}, ceiling {ceiling}")
         seen.setdefault(text, []).append(run.name)
