@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, HANDSHAKE, N_ACTIONS
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, HANDSHAKE, N_ACTIONS, WAIT
 
 
 def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -> dict[str, float | int | None]:
@@ -139,7 +139,7 @@ def per_label(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
 def untied(ties: Sequence[Sequence[int] | None]) -> list[bool]:
     """Per test step, whether no gesture ties with waiting there (`tied_choices`): the steps where the reward can
     tell every acceptable choice from every other."""
-    return [not (set(t or ()) - {0}) for t in ties]
+    return [not (set(t or ()) - {WAIT}) for t in ties]
 
 
 def tied_choices(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
@@ -153,7 +153,7 @@ def tied_choices(chosen: Sequence[int], acceptable: Sequence[Sequence[int]],
     if not len(chosen) == len(acceptable) == len(ties):
         raise ValueError("chosen, acceptable and ties differ in length")
     free = untied(ties)
-    hits = sum(c in set(t or ()) - {0} for c, t in zip(chosen, ties, strict=True))
+    hits = sum(c in set(t or ()) - {WAIT} for c, t in zip(chosen, ties, strict=True))
     right = sum(c in acc for c, acc, f in zip(chosen, acceptable, free, strict=True) if f)
     n = sum(free)
     return {"steps": len(chosen) - n, "chosen": hits, "untied_steps": n,

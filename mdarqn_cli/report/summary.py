@@ -68,6 +68,13 @@ def _ceiling(run: RunData) -> dict[str, float] | None:
     return c if isinstance(c, dict) else None
 
 
+def _ceiling_text(c: dict[str, Any]) -> str:
+    """The ceiling's accuracy, and beside it the same with the reward's ties at random where the test set measured
+    it: "0.960 (0.788 with the reward's ties at random)"."""
+    ties = (c.get("reward_ties") or {}).get("accuracy")
+    return fmt(c.get("accuracy")) + (f" ({fmt(ties)} with the reward's ties at random)" if ties is not None else "")
+
+
 def campaign_summary(run: RunData) -> dict[str, Any]:
     """The campaign's headline figures and their reference points, as one plain mapping."""
     base = test_set_baselines(run.root / "testset" / "testset.mcap")
@@ -96,10 +103,7 @@ def summary_line(s: dict[str, Any]) -> str:
         parts += [f"best constant ({_letter(best['action'])}) accuracy {fmt(best['accuracy'])}",
                   f"always-wait accuracy {fmt(b['always_wait']['accuracy'])}"]
     c = s["ceiling"]
-    ties = (c or {}).get("reward_ties") or {}
-    parts.append((f"ceiling accuracy {fmt(c.get('accuracy'))}"
-                  + (f" ({fmt(ties['accuracy'])} with the reward's ties at random)" if ties.get("accuracy") is not None
-                     else "")) if c else f"ceiling {NOT_MEASURED}")
+    parts.append(f"ceiling accuracy {_ceiling_text(c)}" if c else f"ceiling {NOT_MEASURED}")
     p = s["paper"]
     differs = f" (paper setting; this campaign: {', '.join(p['differs'])})" if p["differs"] else ""
     parts.append(f"paper {p['model']}: {_four(p, fmt_paper)}{differs}")
@@ -116,10 +120,7 @@ def sweep_baselines(runs: list[RunData]) -> str | None:
         if b is None:
             continue
         best = b["best_constant"]
-        ceiling = fmt(c.get("accuracy")) if c else NOT_MEASURED
-        ties = ((c or {}).get("reward_ties") or {}).get("accuracy")
-        if ties is not None:
-            ceiling += f" ({fmt(ties)} with the reward's ties at random)"
+        ceiling = _ceiling_text(c) if c else NOT_MEASURED
         text = (f"best constant ({_letter(best['action'])}) {fmt(best['accuracy'])}, always-wait "
                 f"{fmt(b['always_wait']['accuracy'])}, ceiling {ceiling}")
         seen.setdefault(text, []).append(run.name)
