@@ -246,6 +246,17 @@ def test_preview_command_writes_a_contact_sheet(tmp_path):
         assert im.size == (6 * WIDTH // 2, 2 * (HEIGHT // 2 + 16))
 
 
+def test_the_contact_sheet_names_the_reward_s_ties_where_only_waiting_is_right():
+    from mdarqn_cli.envs.sim.preview import _label
+
+    info = {"oracle": {"acceptable": [0], "best": 0}, "cues": [], "rule": 6, "rule_slot": None,
+            "scene": {"layout": "corridor"}}
+    assert _label(info, 0, (0, 1, 2)) == ("corridor in view=0  acceptable=wait  best=wait: nobody to engage  "
+                                          "reward ties: look/wave  -> wait")
+    assert _label(info, 0, (0,)).endswith("reward ties: none  -> wait")
+    assert "reward ties" not in _label(info, 0)  # not measured (a step where more than waiting is right)
+
+
 def test_rendering_does_not_change_the_world():
     actions = [1, 2, 3, 0, 2, 3, 3, 1]
     with_frames = SocialInteractionEnv()

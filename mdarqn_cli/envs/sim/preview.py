@@ -3,7 +3,9 @@
 One row per decision: the first, middle and last grey frames and the same depth frames, with the network's
 centre crop outlined (the volunteers judge only what is inside it), labelled with the oracle's acceptable
 set and best action, the rule of task.py that decided it and the cue behind it (who, how far, facing,
-walking, hand out, photo), the action taken (the oracle's best) and the handshake outcome.
+walking, hand out, photo), the action taken (the oracle's best) and the handshake outcome; where only waiting
+is right, the gestures the reward cannot tell from waiting there (their next frames are those after waiting:
+calibration's `tied_with_waiting`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
-from mdarqn_cli.constants import ACTIONS, FRAMES, HEIGHT, WIDTH
+from mdarqn_cli.constants import ACTIONS, FRAMES, HEIGHT, WAIT, WIDTH
 from mdarqn_cli.envs.sim.task import RULE_NAMES
 from mdarqn_cli.errors import UserError
 
@@ -35,13 +37,15 @@ def _cue_text(c: dict) -> str:
     return f"{c['distance']:.1f}m facing {c['facing']:+.1f} {gait}{extra}"
 
 
-def _label(info: dict, action: int | None) -> str:
+def _label(info: dict, action: int | None, ties: tuple[int, ...] | None = None) -> str:
     o = info["oracle"]
     cues = info.get("cues") or []
     about = [c for c in cues if c["slot"] == info.get("rule_slot")]
     why = RULE_NAMES.get(info.get("rule"), "?") + (f" ({_cue_text(about[0])})" if about else "")
     text = (f"{info['scene']['layout']} in view={len(cues)}  acceptable="
             f"{'/'.join(ACTIONS[a] for a in o['acceptable'])}  best={ACTIONS[o['best']]}: {why}")
+    if ties is not None:
+        text += f"  reward ties: {'/'.join(ACTIONS[a] for a in ties if a != WAIT) or 'none'}"
     if action is not None:
         text += f"  -> {ACTIONS[action]}"
     return text
@@ -51,6 +55,7 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
     """Run `steps` decisions of the oracle's best action from reset(seed); write DIR/preview.png."""
     from PIL import Image, ImageDraw
 
+    from mdarqn_cli.envs.sim.calibrate import tied_with_waiting
     from mdarqn_cli.envs.sim.env import SocialInteractionEnv
 
     if steps < 1:
@@ -61,14 +66,15 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
     out.mkdir(parents=True, exist_ok=True)
     cfg = config or SimConfig()
     env = SocialInteractionEnv(cfg)
-    rows: list[tuple[dict, dict, int | None, str | None]] = []
+    rows: list[tuple[dict, dict, int | None, str | None, tuple[int, ...] | None]] = []
     try:
         obs, info = env.reset(seed=seed)
         for _ in range(steps):
             action = int(info["oracle"]["best"])
-            rows.append((obs, info, action, None))
+            ties = tied_with_waiting(env) if list(info["oracle"]["acceptable"]) == [WAIT] else None
+            rows.append((obs, info, action, None, ties))
             obs, _, _, truncated, info = env.step(action)
-            rows[-1] = (*rows[-1][:3], info["outcome"]["handshake"])
+            rows[-1] = (*rows[-1][:3], info["outcome"]["handshake"], ties)
             if truncated:
                 obs, info = env.reset()
     finally:
@@ -79,9 +85,9 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
     sheet = Image.new("L", (tw * 2 * len(SHOWN), (th + LABEL_H) * len(rows)), 0)
     draw = ImageDraw.Draw(sheet)
     cx, cy = (WIDTH - CROP) // 4, (HEIGHT - CROP) // 4  # the crop's corner at half size
-    for r, (o, info, action, outcome) in enumerate(rows):
+    for r, (o, info, action, outcome, ties) in enumerate(rows):
         y = r * (th + LABEL_H)
-        label = _label(info, action) + (f" ({outcome})" if outcome else "")
+        label = _label(info, action, ties) + (f" ({outcome})" if outcome else "")
         draw.text((4, y + 2), label, fill=255)
         for k, f in enumerate(SHOWN):
             g = Image.fromarray(o["gray"][f]).resize(THUMB)
