@@ -247,14 +247,14 @@ def test_preview_command_writes_a_contact_sheet(tmp_path):
 
 
 def test_the_contact_sheet_names_the_reward_s_ties_where_only_waiting_is_right():
-    from mdarqn_cli.envs.sim.preview import _label
+    from mdarqn_cli.envs.sim.preview import row_label
 
     info = {"oracle": {"acceptable": [0], "best": 0}, "cues": [], "rule": 6, "rule_slot": None,
             "scene": {"layout": "corridor"}}
-    assert _label(info, 0, (0, 1, 2)) == ("corridor in view=0  acceptable=wait  best=wait: nobody to engage  "
+    assert row_label(info, 0, (0, 1, 2)) == ("corridor in view=0  acceptable=wait  best=wait: nobody to engage  "
                                           "reward ties: look/wave  -> wait")
-    assert _label(info, 0, (0,)).endswith("reward ties: none  -> wait")
-    assert "reward ties" not in _label(info, 0)  # not measured (a step where more than waiting is right)
+    assert row_label(info, 0, (0,)).endswith("reward ties: none  -> wait")
+    assert "reward ties" not in row_label(info, 0)  # not measured (a step where more than waiting is right)
 
 
 def test_rendering_does_not_change_the_world():

@@ -37,7 +37,9 @@ def _cue_text(c: dict) -> str:
     return f"{c['distance']:.1f}m facing {c['facing']:+.1f} {gait}{extra}"
 
 
-def _label(info: dict, action: int | None, ties: tuple[int, ...] | None = None) -> str:
+def row_label(info: dict, action: int | None, ties: tuple[int, ...] | None = None) -> str:
+    """The text above a contact sheet row (the module docstring): the label, the rule and cue behind it, the
+    reward's ties where only waiting is right (`ties`, wait first; None: not measured) and the action taken."""
     o = info["oracle"]
     cues = info.get("cues") or []
     about = [c for c in cues if c["slot"] == info.get("rule_slot")]
@@ -87,7 +89,7 @@ def preview(steps: int, out: str | Path, seed: int = 0, config: SimConfig | None
     cx, cy = (WIDTH - CROP) // 4, (HEIGHT - CROP) // 4  # the crop's corner at half size
     for r, (o, info, action, outcome, ties) in enumerate(rows):
         y = r * (th + LABEL_H)
-        label = _label(info, action, ties) + (f" ({outcome})" if outcome else "")
+        label = row_label(info, action, ties) + (f" ({outcome})" if outcome else "")
         draw.text((4, y + 2), label, fill=255)
         for k, f in enumerate(SHOWN):
             g = Image.fromarray(o["gray"][f]).resize(THUMB)
