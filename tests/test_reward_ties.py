@@ -33,7 +33,6 @@ def test_a_campaign_records_the_reward_s_ties_and_its_report_says_what_they_cost
     assert assert_reward_ties_agree(run) >= 3  # 40 steps of uniform behaviour hold a few wait-only ones
     status = _mdarqn("campaign", "status", "--run", str(run))
     ties = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]["reward_ties"]
-    assert "with the reward's ties at random)" in status.stdout
     assert f"({ties['accuracy']:.3f} with the reward's ties at random)" in status.stdout
     from mdarqn_cli.report.rundata import read_run
     from mdarqn_cli.report.summary import reward_blind
@@ -44,13 +43,12 @@ def test_a_campaign_records_the_reward_s_ties_and_its_report_says_what_they_cost
 
     base = campaign_summary(read_run(run))["baselines"]
     clause = reward_blind(read_run(run), base)
-    assert (clause is None) == (chosen["chosen"] == 0)
-    if clause:
-        assert clause.startswith(f"{chosen['chosen']} of day 1's ")
-        best = base["untied"]["best_constant"]
-        assert clause.endswith(f"on the {chosen['untied_steps']} test steps without such a tie its accuracy is "
-                               f"{chosen['untied_accuracy']:.3f} against {best['accuracy']:.3f} for the best constant "
-                               f"action there ({ACTION_LETTERS[ACTIONS.index(best['action'])]} {best['action']})")
+    assert chosen["chosen"] > 0 and clause is not None  # the seeded run chooses tied gestures: the clause is there
+    assert clause.startswith(f"{chosen['chosen']} of day 1's ")
+    best = base["untied"]["best_constant"]
+    assert clause.endswith(f"on the {chosen['untied_steps']} test steps without such a tie its accuracy is "
+                           f"{chosen['untied_accuracy']:.3f} against {best['accuracy']:.3f} for the best constant "
+                           f"action there ({ACTION_LETTERS[ACTIONS.index(best['action'])]} {best['action']})")
 
 
 def test_tied_choices_by_hand():
