@@ -86,6 +86,10 @@ def test_calibrate_set_calibrates_a_world_variant_with_its_penalty_and_refuses_b
     table = calibration_table(data)
     assert "only waiting right: over waving 0.000 +- 0.000, over looking 0.000 +- 0.000" in table
     assert "look/wave over wait  not measured" in table and max(map(len, table.splitlines())) <= 80
+    # Nobody to shake hands with: no offered hand can succeed, so any penalty above 0 makes a blind stream refuse.
+    assert con["blind_handshake"]["success"] == 0.0 and con["blind_handshake"]["indifference_penalty"] == 0.0
+    assert con["blind_handshake"]["reward"] == -1.0 and con["blind_handshake"]["states"] == 40
+    assert "values it as waiting at penalty 0.000" in table
     # As a user runs it (the entry point maps a user mistake to one line and exit code 2).
     root = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
@@ -195,3 +199,16 @@ def test_reward_ties_by_hand():
     assert reward_ties([[WAIT]], [WAVE], [(WAIT,)])["accuracy"] == 0.0  # a wrong observer stays wrong
     with pytest.raises(ValueError, match="tied actions"):
         reward_ties([[WAIT]], [WAIT], [None])
+
+
+def test_a_blind_stream_s_handshake_by_hand():
+    """Two states, success 0.5 and 0.1: a hand offered at random succeeds 0.3 of the time, so a blind stream's
+    handshake value 0.3 - 0.7 p is 0 at p = 3/7; the reward is the mean of the two drawn rewards."""
+    from mdarqn_cli.envs.sim.calibrate import blind_handshake
+
+    infos = [{"handshake_p": 0.5, "rewards": [0, 0, 0, 1.0]}, {"handshake_p": 0.1, "rewards": [0, 0, 0, -0.25]}]
+    out = blind_handshake(infos)
+    assert out["success"] == pytest.approx(0.3) and out["indifference_penalty"] == pytest.approx(3 / 7)
+    assert out["reward"] == pytest.approx(0.375) and out["states"] == 2
+    assert blind_handshake([])["success"] is None and blind_handshake([])["indifference_penalty"] is None
+    assert blind_handshake([{"handshake_p": 1.0, "rewards": [0, 0, 0, 1.0]}])["indifference_penalty"] is None

@@ -46,8 +46,10 @@ def calibrate(
     what of it the reward leaves to chance: where only waiting is right but a gesture leaves the next frames
     unchanged, a learner that bootstraps from frames cannot tell them apart), the margin (the ceiling's
     rules on misread cues: are labels knife-edge?) and whether rewards prefer the labels,
-    with the oracle playing the later decisions and again with them at random (what day 1's data can show), on
-    held-out seeds (targets in brackets; issue 10). With --config or --set, of that world variant."""
+    with the oracle playing the later decisions and again with them at random (what day 1's data can show), and
+    the failure penalty at which a stream blind to the frames values a handshake as much as waiting (above it,
+    such a stream votes against every offered hand), on held-out seeds (targets in brackets; issue 10). With
+    --config or --set, of that world variant."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.config_sim import SimConfig
     from mdarqn_cli.envs.sim.calibrate import world_report
@@ -130,6 +132,12 @@ def calibration_table(r: dict) -> str:
                   f"    only waiting right: over waving {_v(uni['wait_only_gain_over_wave'])} "
                   f"+- {_v(uni['wait_only_gain_over_wave_se'])}, over looking {_v(uni['wait_only_gain_over_look'])} "
                   f"+- {_v(uni['wait_only_gain_over_look_se'])}"]
+    bh = con.get("blind_handshake")
+    if bh and bh["success"] is not None:
+        ind = bh["indifference_penalty"]
+        pen = "none (every hand is taken)" if ind is None else f"{ind:.3f}"
+        lines += [f"  a hand offered at random succeeds {_v(bh['success'])} (mean reward {_v(bh['reward'])}):",
+                  f"    a stream blind to the frames values it as waiting at penalty {pen}"]
     lines += [f"{r.get('seconds', 0):.0f} s"]
     return "\n".join(lines)
 

@@ -25,6 +25,9 @@ Everything runs on held-out world seeds (`held_out_seeds`), never the seeds camp
   for both branches; `uniform_behaviour`): what a learner can see in returns before its own policy is good.
   Where the oracle's gain is large and this one about 0, the label pays only to a robot that already
   behaves well later (README "Where the accuracy is lost").
+- **A blind stream's handshake** (`blind_handshake`, in `consistency`): how often a hand offered at a random
+  state of the walk succeeds, and the failure penalty at which a stream that does not yet tell states apart
+  values a handshake as much as waiting: the penalty above which such a stream votes against every hand.
 - **Margin**: how many labels sit on a rule's threshold? The same observer as the ceiling's, but reading each
   continuous cue with a random error (`PERCEPTION_NOISE`: distance and gait speed relative, facing, radial
   velocity and how far the hand is out absolute), applies the rules; its accuracy against the exact labels.
@@ -372,7 +375,28 @@ def consistency(infos: Sequence[dict], gains: ReturnGains) -> dict:
                 "wait_only_gain_over_look": mean(gains.uniform_wait_only_over_look),
                 "wait_only_gain_over_look_se": _se(gains.uniform_wait_only_over_look),
             } if gains.uniform else None,
-            "horizon": gains.horizon}
+            "horizon": gains.horizon,
+            "blind_handshake": blind_handshake(infos)}
+
+
+def blind_handshake(infos: Sequence[dict]) -> dict:
+    """What a stream that cannot yet tell states apart learns of the handshake (issue 11): under the uniform
+    behaviour of day 1 and the test set, a hand offered at a random state succeeds with probability s, the mean
+    of the walk's `handshake_p`, so such a stream's Q(s, handshake) tends to s * 1 - (1 - s) * penalty while
+    waiting's tends to 0 (paper V-C's rewards, eq. 1 on day 1 when the target network adds a constant).
+
+    - `success`: s; `reward`: the mean handshake reward drawn on the walk at its penalty (s (1 + p) - p);
+    - `indifference_penalty`: s / (1 - s), the failure penalty at which that value is 0. Below it a blind
+      stream offers a hand everywhere (the paper's 0.1 against the real robot's 28 % exploring success,
+      FACTS.md); above it, nowhere, and under the `sum` fusion its lowest handshake value is a vote against
+      every hand the other stream offers (README "A blind stream's veto"). At it, the stream's handshake
+      value follows only what it has learnt to rank.
+    """
+    p = [float(i["handshake_p"]) for i in infos]
+    r = [float(i["rewards"][HANDSHAKE]) for i in infos]
+    s = float(np.mean(p)) if p else None
+    return {"success": s, "reward": float(np.mean(r)) if r else None, "states": len(p),
+            "indifference_penalty": None if s is None or s >= 1 else s / (1 - s)}
 
 
 def world_report(steps: int = 2000, seed: int = 0, n_seeds: int = 16, config: SimConfig | None = None,
