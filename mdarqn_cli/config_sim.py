@@ -90,6 +90,11 @@ class SimConfig:
     #: passer-by among them does not come over on their own (issue 10 item 3: it makes waiting pay where only
     #: waiting is right; 8 was too short to show, 20-30 gave the same gains, README). 0: no put-off.
     put_off_steps: int = 20
+    #: A diagnostic variant, not the paper's world: everyone wears the same shades (`people.ALIKE_SHADES`), so an
+    #: offered hand has the same grey contrast against its torso for everyone. The people are drawn as before
+    #: (same behaviour, outcomes and labels); only what the grey camera shows changes (README "Why the grey
+    #: stream stays blind": the grey stream's day-1 handshake AUC 0.488 with the people's own shades, 0.676 alike).
+    dressed_alike: bool = False
 
     # -- what the volunteers judge from the frames (task.py, cues.py) ------------------------------------------
     #: People farther than this are not judged (the depth sensor's range).
@@ -149,6 +154,8 @@ class SimConfig:
             raise UserError("sim.hs_p_other must not exceed sim.hs_p_ready")
         if not 0 < self.hs_reach_max_m <= self.engage_range_m <= self.judge_range_m:
             raise UserError("sim: need 0 < hs_reach_max_m <= engage_range_m <= judge_range_m")
+        if not isinstance(self.dressed_alike, bool):
+            raise UserError(f"sim.dressed_alike: {self.dressed_alike!r} must be true or false")
         if not isinstance(self.put_off_steps, int) or self.put_off_steps < 0:
             raise UserError(f"sim.put_off_steps: {self.put_off_steps!r} must be a whole number >= 0")
         lo, hi = self.ready_patience_steps

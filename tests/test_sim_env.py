@@ -363,6 +363,37 @@ def test_put_off_steps_is_validated():
             SimConfig(put_off_steps=bad)
 
 
+def test_dressed_alike_changes_only_what_the_grey_camera_shows():
+    """`sim.dressed_alike` (README "Why the grey stream stays blind"): the same seed and actions give the same
+    labels, rewards and depth frames as the people's own shades; everyone wears `ALIKE_SHADES`, and the grey
+    frames differ wherever someone is in view."""
+    from mdarqn_cli.envs.sim.people import ALIKE_SHADES
+
+    actions = [1, 2, 3, 0, 2, 1, 3, 3]
+    worlds = [SocialInteractionEnv(SimConfig()), SocialInteractionEnv(SimConfig(dressed_alike=True))]
+    runs = []
+    for w in worlds:
+        obs, info = w.reset(seed=5)
+        steps = [(obs, info["oracle"], None)]
+        for a in actions:
+            obs, r, _, _, info = w.step(a)
+            steps.append((obs, info["oracle"], r))
+        runs.append(steps)
+    (own, alike), grey_differs = runs, 0
+    for (o1, label1, r1), (o2, label2, r2) in zip(own, alike, strict=True):
+        assert label1 == label2 and r1 == r2
+        assert np.array_equal(o1["depth"], o2["depth"])
+        grey_differs += not np.array_equal(o1["gray"], o2["gray"])
+    assert grey_differs == len(own)  # this scene has people in view at every step
+    shades = [[p.shades for p in w.crowd.people if p.active] for w in worlds]
+    assert shades[1] and all(np.array_equal(s, ALIKE_SHADES) for s in shades[1])
+    assert not all(np.array_equal(s, ALIKE_SHADES) for s in shades[0])
+    for w in worlds:
+        w.close()
+    with pytest.raises(UserError, match="dressed_alike"):
+        SimConfig(dressed_alike="yes")
+
+
 def test_a_seeded_scene_does_not_remember_the_scenes_before_it():
     """Episodes are independent (exact resume, collect workers): a seeded reset after a long run in the same
     world gives what the same seed gives in a fresh world, step after step."""

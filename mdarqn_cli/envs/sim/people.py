@@ -26,6 +26,9 @@ WALKING = (PASSING, APPROACHING, LEAVING)
 #: Shoulder flexion (rad) of the right arm at readiness 0 and its increase up to readiness 1: the offered hand
 #: (`_pose`), read back by `cues.arm_cues`.
 HAND_OUT_SHOULDER = (0.1, 0.6)
+#: Everyone's shirt, legs, skin and hair shades under `sim.dressed_alike` (a dark shirt under light skin: an offered
+#: hand is lighter than its torso for everyone; README "Why the grey stream stays blind").
+ALIKE_SHADES = np.array([0.25, 0.3, 0.75, 0.15])
 #: Arm joints per side in the order of the MJCF: shoulder flexion, shoulder abduction, elbow flexion.
 JOINTS = ("rsf", "rsa", "re", "lsf", "lsa", "le", "rhip", "lhip")
 
@@ -177,6 +180,8 @@ class Crowd:
         p.vel = np.zeros(2)
         p.engagement = float(rng.uniform(0.0, 0.2))
         p.shades = rng.uniform([0.1, 0.1, 0.55, 0.05], [0.95, 0.7, 0.85, 0.45])  # shirt, legs, skin, hair
+        if cfg.dressed_alike:  # drawn above all the same, so that the world's random stream is unchanged
+            p.shades = ALIKE_SHADES.copy()
 
     def _spawn(self, kind: str, rng: np.random.Generator, initial: bool, room: int = 6) -> None:
         """One arrival (or, for a group, two or three)."""
