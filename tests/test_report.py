@@ -553,6 +553,22 @@ def test_the_summary_names_every_deviation_of_paper_sim():
     assert paper_setting_differences(run("paper", "augment.max_shift=10", "augment.enabled=false")) == []
 
 
+def test_the_report_header_names_a_world_dressed_alike():
+    """`env.sim.dressed_alike` changes what the grey camera shows, so a report of such a campaign says so in its
+    setting line; the default world's line does not mention it."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.report.build import setting_line
+    from mdarqn_cli.report.rundata import RunData
+
+    def line(*sets: str) -> str:
+        return setting_line(RunData(root=Path("x"), config=resolve("quick", overrides=list(sets)).to_dict(), days=[]))
+
+    assert line().endswith("env sim")
+    assert "dressed alike" not in line()
+    assert line("env.sim.dressed_alike=true").endswith(
+        "env sim with everyone dressed alike (env.sim.dressed_alike, a diagnostic world)")
+
+
 def test_signs_table_marks_a_blind_day_and_a_saturated_lstm():
     """Issue 11: a stalled learner must be obvious in the report. Day medians of the logged signs, by hand:
     day 1 varies across states (0.05 against 0.1 across actions) with 10 % of its gates saturated; day 2 is

@@ -70,11 +70,16 @@ def _out_dir(root: Path, out: str | Path | None, campaigns: list[Path]) -> Path:
     return target
 
 
-def _summary(run: RunData) -> str:
+def setting_line(run: RunData) -> str:
+    """The campaign's setting in one line; a diagnostic world variant (`env.sim.dressed_alike`) is named, since
+    its grey frames are not the default world's."""
     pen = run.failure_penalty
+    env = str(run.get("env.kind", "sim"))
+    if env == "sim" and run.get("env.sim.dressed_alike", False) is True:
+        env += " with everyone dressed alike (env.sim.dressed_alike, a diagnostic world)"
     return (f"model {run.model}, attention {'on' if run.attention else 'off'}, augmentation "
             f"{'on' if run.augment else 'off'}, streams {','.join(run.streams)}, failure penalty "
-            f"{pen if pen is not None else '?'}, seed {run.seed}, env {run.get('env.kind', 'sim')}")
+            f"{pen if pen is not None else '?'}, seed {run.seed}, env {env}")
 
 
 def progress_table(run: RunData) -> Table:
@@ -181,7 +186,7 @@ def report_campaign(path: str | Path, out: str | Path | None = None) -> Path:
     run = read_run(path)
     out_dir = _out_dir(run.root, out, [run.root])
     out_dir.mkdir(parents=True, exist_ok=True)
-    meta = [_summary(run), f"{run.days_done()} of {len(run.days)} days done · run directory {run.root}"]
+    meta = [setting_line(run), f"{run.days_done()} of {len(run.days)} days done · run directory {run.root}"]
     return write_page(out_dir, f"MDARQN campaign {run.name}", meta, campaign_sections(run, out_dir))
 
 
