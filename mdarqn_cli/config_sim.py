@@ -187,6 +187,12 @@ class SimConfig:
         """A plain dict (tuples as lists) that `from_dict` reads back."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
+    def deviations(self) -> dict[str, Any]:
+        """The keys whose values differ from the built-in world's (as `to_dict` writes them): what a report names
+        when it was measured on a world variant; empty for the built-in world."""
+        default = SimConfig().to_dict()
+        return {k: v for k, v in self.to_dict().items() if v != default[k]}
+
     @property
     def crop_tan(self) -> float:
         """tan of the half-angle that the network's 198x198 centre crop covers, the same on both axes

@@ -142,6 +142,13 @@ def calibration_table(r: dict) -> str:
     return "\n".join(lines)
 
 
+def world_text(deviations: dict) -> str:
+    """A probed world in words: the built-in one, or the env.sim keys that differ from it."""
+    if not deviations:
+        return "the built-in world"
+    return "a variant, " + ", ".join(f"env.sim.{k}={json.dumps(v)}" for k, v in sorted(deviations.items()))
+
+
 @app.command("probe")
 def probe(
     steps: int = typer.Option(2400, "--steps", "-n", metavar="N",
@@ -160,13 +167,21 @@ def probe(
                                     help="Train the agent.input_norm variant: each grey frame standardised by "
                                          "its own mean and spread (a named deviation; default: the paper's [0, 1] "
                                          "input)."),
+    config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
+                                      help="Probe the world of this campaign config (file or built-in name); "
+                                           "default: the built-in world."),
+    overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                        help="Override a config key, e.g. a world variant: --set "
+                                             "env.sim.dressed_alike=true (repeatable)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     quiet: bool = QuietOption,
 ) -> None:
     """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
     on the oracle's best action (with --target acceptable, on any acceptable one) and scores them on held-out
     seeds beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >=
-    0.85, TPR >= 0.8, FPR <= 0.05)."""
+    0.85, TPR >= 0.8, FPR <= 0.05). With --config or --set, of that world variant (the report's "world" names
+    what differs from the built-in world)."""
+    from mdarqn_cli.config import resolve
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
@@ -177,8 +192,11 @@ def probe(
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
+    cfg = resolve(config, overrides=overrides)
+    if cfg.env.kind != "sim":
+        raise UserError(f"--config: {config} records no simulated world (env.kind is {cfg.env.kind!r})")
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target, input_norm=input_norm,
-                       progress=RichProgress(quiet or as_json))
+                       sim=cfg.env.sim, progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
     elif as_json:
@@ -194,7 +212,8 @@ def probe(
                    f"{report['updates_per_stream']} updates per stream ({report['precision']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}), "
-                   f"{report['seconds']:.0f} s")
+                   f"{report['seconds']:.0f} s\n"
+                   f"world: {world_text(report['world'])}")
 
 
 @app.command("dqn-probe")

@@ -24,6 +24,9 @@ pixels, as the campaign's random crops do (paper V-E), without their mirror. Mea
 
 `input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
 variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
+
+`sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
+campaign config records; the report's `world` names the keys that differ from the built-in world's.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, MODALITIES, N_ACTIONS
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
@@ -287,7 +291,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "shift_px": shift, "target": target, "input_norm": bool(input_norm),
-        "seconds": round(time.monotonic() - t0, 1),
+        "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
 

@@ -1,0 +1,56 @@
+"""`env probe --config / --set`: the probe learns the labels of a world variant, and its report names it (issue 10:
+"the tool a researcher runs before a 14-day campaign to learn whether a world is learnable")."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mdarqn_cli.config_sim import SimConfig
+from mdarqn_cli.evaluation.probe import gather
+
+
+def _mdarqn(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    return subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], cwd=cwd, capture_output=True, text=True,
+                          env=env, timeout=600)
+
+
+def test_a_world_variant_names_only_the_keys_that_differ_from_the_built_in_world():
+    assert SimConfig().deviations() == {}
+    assert SimConfig.from_dict({"dressed_alike": False}).deviations() == {}  # the default, spelled out
+    variant = SimConfig.from_dict({"dressed_alike": True, "max_people": 3, "arrival_mix": [0.25, 0.25, 0.25, 0.25]})
+    assert variant.deviations() == {"dressed_alike": True, "max_people": 3, "arrival_mix": [0.25, 0.25, 0.25, 0.25]}
+
+
+def test_the_probe_gathers_the_variant_s_frames():
+    """Dressed alike, the same seeds and behaviour give the same labels and depth frames, and other grey frames
+    (the variant reaches the renderer of the probe's spawned workers, not only its report)."""
+    own = gather([700_003], 3, workers=1)
+    alike = gather([700_003], 3, sim={"dressed_alike": True}, workers=1)
+    assert np.array_equal(own.best, alike.best) and own.acceptable == alike.acceptable
+    assert np.array_equal(own.action, alike.action)
+    assert np.array_equal(own.frames["depth"], alike.frames["depth"])
+    assert not np.array_equal(own.frames["gray"], alike.frames["gray"])
+
+
+def test_env_probe_set_probes_a_variant_and_says_so_and_refuses_bad_keys(tmp_path):
+    small = ("env", "probe", "--steps", "32", "--test-steps", "2", "--epochs", "1")
+    r = _mdarqn(*small, "--set", "env.sim.dressed_alike=true", "--quiet", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    (line,) = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
+    assert line["world"] == {"dressed_alike": True} and 0.0 <= line["accuracy"] <= 1.0
+    text = _mdarqn(*small, cwd=tmp_path)  # the table form names the world it probed
+    assert text.returncode == 0, text.stderr
+    assert text.stdout.rstrip().splitlines()[-1] == "world: the built-in world"
+    for bad in (["--set", "env.sim.no_such_key=1"], ["--set", "env.sim.dressed_alike=maybe"],
+                ["--config", str(tmp_path / "missing.yaml")]):
+        b = _mdarqn(*small, *bad, cwd=tmp_path)
+        assert b.returncode == 2 and "Traceback" not in b.stderr, (bad, b.stderr)
+        assert len(b.stderr.strip().splitlines()) == 1, b.stderr
