@@ -4,22 +4,12 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
+from cli import mdarqn
 
 from mdarqn_cli.config_sim import SimConfig
 from mdarqn_cli.evaluation.probe import gather
-
-
-def _mdarqn(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    root = str(Path(__file__).resolve().parents[1])
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
-    return subprocess.run([sys.executable, "-m", "mdarqn_cli", *args], cwd=cwd, capture_output=True, text=True,
-                          env=env, timeout=600)
 
 
 def test_a_world_variant_names_only_the_keys_that_differ_from_the_built_in_world():
@@ -41,16 +31,15 @@ def test_the_probe_gathers_the_variant_s_frames():
 
 
 def test_env_probe_set_probes_a_variant_and_says_so_and_refuses_bad_keys(tmp_path):
+    """As a user runs it (a subprocess; the entry point maps a user mistake to one line and exit code 2)."""
     small = ("env", "probe", "--steps", "32", "--test-steps", "2", "--epochs", "1")
-    r = _mdarqn(*small, "--set", "env.sim.dressed_alike=true", "--quiet", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    r = mdarqn(*small, "--set", "env.sim.dressed_alike=true", "--quiet")
     (line,) = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
     assert line["world"] == {"dressed_alike": True} and 0.0 <= line["accuracy"] <= 1.0
-    text = _mdarqn(*small, cwd=tmp_path)  # the table form names the world it probed
-    assert text.returncode == 0, text.stderr
+    text = mdarqn(*small)  # the table form names the world it probed
     assert text.stdout.rstrip().splitlines()[-1] == "world: the built-in world"
     for bad in (["--set", "env.sim.no_such_key=1"], ["--set", "env.sim.dressed_alike=maybe"],
                 ["--config", str(tmp_path / "missing.yaml")]):
-        b = _mdarqn(*small, *bad, cwd=tmp_path)
+        b = mdarqn(*small, *bad, check=False)
         assert b.returncode == 2 and "Traceback" not in b.stderr, (bad, b.stderr)
         assert len(b.stderr.strip().splitlines()) == 1, b.stderr

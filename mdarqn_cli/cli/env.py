@@ -5,10 +5,14 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from mdarqn_cli.cli.common import QuietOption, RichProgress, emit
+
+if TYPE_CHECKING:
+    from mdarqn_cli.config import CampaignConfig
 
 app = typer.Typer(help="Look at the simulated world and calibrate it.", no_args_is_help=True)
 
@@ -23,6 +27,18 @@ def preview(
     from mdarqn_cli.envs.sim.preview import preview as run_preview
 
     typer.echo(str(run_preview(steps, out, seed)))
+
+
+def simulated_config(config: str | None, overrides: list[str]) -> CampaignConfig:
+    """The campaign config (file or built-in name, or the defaults) with `--set` applied, whose world `env
+    calibrate` and `env probe` measure; a UserError if it records no simulated world."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.errors import UserError
+
+    cfg = resolve(config, overrides=overrides)
+    if cfg.env.kind != "sim":
+        raise UserError(f"--config: {config} records no simulated world (env.kind is {cfg.env.kind!r})")
+    return cfg
 
 
 @app.command("calibrate")
@@ -50,16 +66,13 @@ def calibrate(
     the failure penalty at which a stream blind to the frames values a handshake as much as waiting (above it,
     such a stream votes against every offered hand), on held-out seeds (targets in brackets; issue 10). With
     --config or --set, of that world variant."""
-    from mdarqn_cli.config import resolve
     from mdarqn_cli.config_sim import SimConfig
     from mdarqn_cli.envs.sim.calibrate import world_report
     from mdarqn_cli.errors import UserError
 
     if steps < 1 or ceiling_steps < 0:
         raise UserError(f"--steps must be at least 1 and --ceiling-steps at least 0 (got {steps}, {ceiling_steps})")
-    cfg = resolve(config, overrides=overrides)
-    if cfg.env.kind != "sim":
-        raise UserError(f"--config: {config} records no simulated world (env.kind is {cfg.env.kind!r})")
+    cfg = simulated_config(config, overrides)
     world, penalty = SimConfig.from_dict(cfg.env.sim), cfg.reward.failure_penalty
     t0 = time.monotonic()
     with RichProgress(quiet or as_json)("calibrate", total=5) as bar:
@@ -181,7 +194,6 @@ def probe(
     seeds beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >=
     0.85, TPR >= 0.8, FPR <= 0.05). With --config or --set, of that world variant (the report's "world" names
     what differs from the built-in world)."""
-    from mdarqn_cli.config import resolve
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
@@ -192,9 +204,7 @@ def probe(
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
-    cfg = resolve(config, overrides=overrides)
-    if cfg.env.kind != "sim":
-        raise UserError(f"--config: {config} records no simulated world (env.kind is {cfg.env.kind!r})")
+    cfg = simulated_config(config, overrides)
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target, input_norm=input_norm,
                        sim=cfg.env.sim, progress=RichProgress(quiet or as_json))
     if quiet:
