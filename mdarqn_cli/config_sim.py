@@ -75,13 +75,17 @@ class SimConfig:
     patience_steps: tuple[int, int] = (2, 7)
 
     #: Engagement at which an engaged person standing within reach holds a hand out, and the decisions they
-    #: then wait with it out before giving up.
+    #: then wait with it out before giving up (2-5 decisions, numpy's half-open range; it was 1-3 until an offered
+    #: hand had to be inside the crop to count, which took a third of the hands held out out of the labels).
     hs_e_ready: float = 0.45
-    ready_patience_steps: tuple[int, int] = (1, 4)
+    ready_patience_steps: tuple[int, int] = (2, 6)
     #: Engagement lost by someone whose offered hand was left hanging (they lower it and may try again later).
     ignored_annoyance: float = 0.2
-    #: Where a person who decided to shake hands stands to offer theirs (metres from the robot).
+    #: Where a person who decided to shake hands stands to offer theirs: metres from the robot, and the bearing
+    #: from the robot's gaze (radians, < 0 to its right) that puts the right hand they hold out in front of the
+    #: camera (`Crowd.offer_point`; a hand beside the crop does not count as offered, `cues.Cue.hand_in_view`).
     offer_distance_m: float = 0.95
+    offer_bearing_rad: float = -0.1
     #: A photographer who was not interrupted turns to the robot afterwards with this probability.
     photo_then_engage: float = 0.6
     #: Engagement lost by everyone who sees the robot wave when nobody it faces can answer.

@@ -10,7 +10,12 @@ watching those frames could see, and nothing of the hidden state (engagement, pa
 - distance and bearing (the depth image), facing (the torso is wider than deep; hair at the back);
 - gait over the eight frames: speed and radial velocity (walking towards, across, away);
 - arm cues as rendered: a right hand held out (shoulder flexion toward the robot), a camera held to the
-  face with both hands (photo), a raised waving left arm.
+  face with both hands (photo), a raised waving left arm;
+- whether that right hand itself is inside the crop: an offered hand is held at half the torso's distance
+  from the camera, so its bearing is about twice the torso's, and a person whose torso is in view often holds
+  their hand out beside the crop (measured before this check: no pixel of the offered hand in the crop at 32 %
+  of the steps then labelled "hand held out"; README "An offered hand outside the crop"). Only a hand the
+  network can see makes someone ready (`Cue.ready`).
 
 Every field is computed from the poses that `write_people` draws (position, heading, joint angles) at the
 first and last frame, so two states whose renders are identical give identical cues.
@@ -53,6 +58,9 @@ class Cue:
     photo: bool
     #: The left arm raised, waving back.
     waving: bool
+    #: The centre of the right hand projects inside the crop at the last frame (`SocialInteractionEnv` projects
+    #: it through the head camera). `observe` without `hands` (geometry tests with no model) counts it in view.
+    hand_in_view: bool = True
 
     def walking(self, cfg: SimConfig) -> bool:
         """Moving over the eight frames."""
@@ -63,8 +71,9 @@ class Cue:
         return self.walking(cfg) and (self.facing < 0.0 or self.radial > 0.3)
 
     def ready(self, cfg: SimConfig) -> bool:
-        """Close, facing, standing, hand held out: ready to shake hands (Fig. 3's handshake case)."""
-        return (self.hand_out >= cfg.hand_out_min and self.distance <= cfg.hs_reach_max_m
+        """Close, facing, standing, hand held out where the crop shows it: ready to shake hands (Fig. 3's
+        handshake case)."""
+        return (self.hand_out >= cfg.hand_out_min and self.hand_in_view and self.distance <= cfg.hs_reach_max_m
                 and self.facing >= cfg.hs_facing_min and not self.walking(cfg) and not self.photo)
 
 
@@ -96,7 +105,8 @@ def _visible_length(lo: float, hi: float, covers: list[tuple[float, float]]) -> 
 
 
 def observe(crowd: Crowd, yaw: float, pitch: float, cfg: SimConfig, start: dict[int, np.ndarray],
-            seconds: float, pixels: dict[int, tuple[int, int]] | None = None) -> list[Cue]:
+            seconds: float, pixels: dict[int, tuple[int, int]] | None = None,
+            hands: dict[int, bool] | None = None) -> list[Cue]:
     """Cues of the people the network's view shows at the last frame, nearest first.
 
     `start` holds each present person's position at the first frame (gait); `seconds` is the time
@@ -104,7 +114,9 @@ def observe(crowd: Crowd, yaw: float, pitch: float, cfg: SimConfig, start: dict[
     torso's width lies inside the crop and is not hidden behind the torso of someone nearer (geometry, in
     the tangent plane). With `pixels` (slot -> torso pixels inside the crop, torso pixels in the whole frame,
     from a segmentation pass) the same fraction is read off the picture instead: calibration's ceiling
-    observer, who also sees occlusion by furniture and by limbs.
+    observer, who also sees occlusion by furniture and by limbs. `hands` (slot -> the right hand's centre inside
+    the crop, from the env's projection of the last frame) fills `Cue.hand_in_view`; a slot it lacks counts as
+    in view.
     """
     lim = cfg.crop_tan
     seen: list[tuple[float, float, Person]] = []
@@ -139,5 +151,5 @@ def observe(crowd: Crowd, yaw: float, pitch: float, cfg: SimConfig, start: dict[
         hand_out, photo, waving = arm_cues(p)
         cues.append(Cue(slot=p.slot, distance=p.distance(), bearing=math.atan(tan_b), facing=p.facing(),
                         speed=speed, radial=(p.distance() - d0) / seconds, hand_out=hand_out, photo=photo,
-                        waving=waving))
+                        waving=waving, hand_in_view=True if hands is None else bool(hands.get(p.slot, True))))
     return cues

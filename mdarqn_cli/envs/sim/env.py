@@ -70,6 +70,8 @@ class SocialInteractionEnv(gym.Env):
         self._pool = ScenePool(self.model)
         self._index = PeopleIndex(self.model)
         self._torso = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_torso") for i in range(6)]
+        self._right_hand = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"p{i}_rhand") for i in range(6)]
+        self._camera = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "head")
         self.robot = Robot(self.config, self.model)
         self.crowd = Crowd(self.config)
         self._renderer: GreyDepthRenderer | None = None
@@ -140,6 +142,18 @@ class SocialInteractionEnv(gym.Env):
         of the next step and clamped to the joint limits (attention steering, paper eq. 8)."""
         self.robot.steer(yaw, pitch)
 
+    def hands_in_view(self) -> dict[int, bool]:
+        """Slot -> whether the centre of that person's right hand projects inside the network's centre crop
+        through the head camera, at the posed frame (`cues.Cue.hand_in_view`): |x / z| and |y / z| in the
+        camera's frame within `crop_tan`, in front of the lens."""
+        d, lim = self.data, self.config.crop_tan
+        rot = d.cam_xmat[self._camera].reshape(3, 3)
+        out: dict[int, bool] = {}
+        for p in self.crowd.active():
+            x, y, z = rot.T @ (d.geom_xpos[self._right_hand[p.slot]] - d.cam_xpos[self._camera])
+            out[p.slot] = bool(-z > 0.05 and abs(x / -z) <= lim and abs(y / -z) <= lim)
+        return out
+
     def person_pixels(self) -> dict[int, tuple[int, int]]:
         """Torso pixels of each person slot (inside the network's centre crop, in the whole frame) at the
         last rendered frame, from a segmentation pass without people's arms, so that an offered hand does not
@@ -205,11 +219,16 @@ class SocialInteractionEnv(gym.Env):
                 start.update({p.slot: p.pos.copy() for p in self.crowd.active()})
         # What the frames show is judged now, before engagement decays and people come and go (end_step).
         self.frame_start = start
+        if self._renderer is None:  # the last frame was not drawn: pose it anyway, to project the hands
+            write_people(self.crowd, self.model, self.data, self._index)
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_camlight(self.model, self.data)
+        hands = self.hands_in_view()
         self._cues = observe(self.crowd, self.robot.yaw, self.robot.pitch, self.config, start,
-                             (FRAMES - 1) * dt)
+                             (FRAMES - 1) * dt, hands=hands)
         if self.ceiling_observer and self._renderer is not None:
             self._ceiling_cues = observe(self.crowd, self.robot.yaw, self.robot.pitch, self.config, start,
-                                         (FRAMES - 1) * dt, pixels=self.person_pixels())
+                                         (FRAMES - 1) * dt, pixels=self.person_pixels(), hands=hands)
         return {"gray": gray, "depth": depth}
 
     def _next_decision(self, obs: dict) -> dict:

@@ -102,6 +102,8 @@ class Crowd:
         self._boxes = np.zeros((0, 4))
         self.sound: dict | None = None
         self.time = 0.0
+        #: The robot's gaze (world yaw) as people last saw it (`react`); where a ready person steps (`offer_point`).
+        self.robot_yaw = 0.0
 
     # -- scene set-up -------------------------------------------------------------------------------------
     def reset(self, layout: Layout, rng: np.random.Generator) -> None:
@@ -113,7 +115,7 @@ class Crowd:
             fresh = Person(slot=p.slot)
             for f in fields(Person):
                 setattr(p, f.name, getattr(fresh, f.name))
-        self.time = 0.0
+        self.time, self.robot_yaw = 0.0, 0.0
         n = int(rng.integers(min(1, self.cfg.max_people), self.cfg.max_people + 1))
         mix = np.array(self.cfg.initial_mix, dtype=float)
         while self.count() < n:
@@ -235,6 +237,13 @@ class Crowd:
         p.patience = int(rng.integers(*self.cfg.patience_steps))
         p.age = 0
 
+    def offer_point(self) -> np.ndarray:
+        """Where someone who decided to shake hands stands: `offer_distance_m` in front of the robot's gaze as
+        they last saw it (`react`'s yaw), `offer_bearing_rad` to its side, so that the right hand they hold out
+        is in front of the camera (`cues.Cue.hand_in_view`)."""
+        a = self.robot_yaw + self.cfg.offer_bearing_rad
+        return np.array([math.cos(a), math.sin(a)]) * self.cfg.offer_distance_m
+
     def _step_in(self, p: Person, rng: np.random.Generator) -> None:
         """An engaged person who stands too far for a handshake steps up to arm's length."""
         p.behaviour = APPROACHING
@@ -278,6 +287,7 @@ class Crowd:
         - a handshake: the target who accepts it shakes, then walks away; one who refuses is put off.
         """
         cfg = self.cfg
+        self.robot_yaw = float(yaw)
         faced = [p for p in self.active() if self.faced_by_robot(p, yaw)]
         receptive = [p for p in faced if self.sees_robot(p) and p.behaviour not in (LEAVING, PHOTO) and not p.shook]
         misplaced = action in (LOOK, WAVE) and action not in acceptable and HANDSHAKE not in acceptable
@@ -340,9 +350,9 @@ class Crowd:
                     # Ready: they step up to arm's length and, once there, hold a hand out.
                     p.ready = True
                     p.patience = p.timer = int(rng.integers(*cfg.ready_patience_steps))
-                    if p.distance() > cfg.offer_distance_m + 0.1:
-                        p.behaviour, p.age = APPROACHING, 0
-                        p.goal = p.pos / p.distance() * cfg.offer_distance_m
+                    goal = self.offer_point()
+                    if np.hypot(*(goal - p.pos)) > 0.1:
+                        p.behaviour, p.age, p.goal = APPROACHING, 0, goal
             elif b == PHOTO and p.timer <= 0:
                 if not p.interrupted and rng.random() < cfg.photo_then_engage:
                     p.engagement = max(p.engagement, float(rng.uniform(0.45, 0.6)))
@@ -399,8 +409,10 @@ class Crowd:
                 p.vel = np.array([vx, vy])
                 p.pos = np.array([min(max(px + vx * dt, x0 + 0.25), x1 - 0.25),
                                   min(max(py + vy * dt, y0 - 0.5), y1 + 0.5)])
-                # Arrived, or held off the spot by someone standing there: stand where they are.
-                if p.behaviour == APPROACHING and (dist < 0.12 or (dist < 0.7 and sp < 0.15)) and sp < 0.3:
+                # Arrived, or held off the spot by someone standing there: stand where they are. Only after a
+                # decision under way: at the first frames of a short step everyone is still slow.
+                if p.behaviour == APPROACHING and (dist < 0.12 or (dist < 0.7 and sp < 0.15 and p.age >= 1)) \
+                        and sp < 0.3:
                     p.behaviour, p.face_point, p.vel = ENGAGED, np.zeros(2), np.zeros(2)
                     p.timer = p.patience
                 if sp > 0.15:
