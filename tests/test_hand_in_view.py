@@ -115,3 +115,14 @@ def test_someone_ready_steps_up_in_front_of_the_robot_s_gaze():
         if _ == 7:
             p.age += 1
     assert p.behaviour == ENGAGED and math.hypot(*(p.pos - p.goal)) < 0.12
+
+
+def test_the_contact_sheet_says_when_a_hand_is_held_out_beside_the_crop():
+    from mdarqn_cli.envs.sim.preview import row_label
+
+    c = {"slot": 2, "distance": 1.0, "facing": 1.0, "speed": 0.0, "hand_out": 1.0, "photo": False,
+         "hand_in_view": False}
+    info = {"oracle": {"acceptable": [LOOK, WAVE], "best": WAVE}, "cues": [c], "rule": 3, "rule_slot": 2,
+            "scene": {"layout": "cafeteria"}}
+    assert "1.0m facing +1.0 standing hand out beside the crop" in row_label(info, None)
+    assert "standing hand out)" in row_label({**info, "cues": [{**c, "hand_in_view": True}]}, None)

@@ -25,12 +25,12 @@ def _mdarqn(*args: str) -> subprocess.CompletedProcess:
 def test_a_campaign_records_the_reward_s_ties_and_its_report_says_what_they_cost(tmp_path):
     run = tmp_path / "ties"
     r = _mdarqn("campaign", "new", str(run), "--config", str(SMOKE), "--set", "days=1", "--model", "mdqn",
-                "--streams", "depth", "--no-augment", "--set", "evaluate.test_steps=40",
+                "--streams", "depth", "--no-augment", "--set", "evaluate.test_steps=60",
                 "--set", "collect.episode_steps=20")
     assert r.returncode == 0, r.stderr
     r = _mdarqn("campaign", "run", "--run", str(run), "--quiet")
     assert r.returncode == 0, r.stderr
-    assert assert_reward_ties_agree(run) >= 3  # 40 steps of uniform behaviour hold a few wait-only ones
+    assert assert_reward_ties_agree(run) >= 3  # 60 steps of uniform behaviour hold a few wait-only ones (23 % of steps wait-only)
     status = _mdarqn("campaign", "status", "--run", str(run))
     ties = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]["reward_ties"]
     assert f"({ties['accuracy']:.3f} with the reward's ties at random)" in status.stdout

@@ -33,7 +33,10 @@ def depth_to_grey(depth: np.ndarray, near_mm: int, far_mm: int) -> np.ndarray:
 
 def _cue_text(c: dict) -> str:
     gait = "walking" if c["speed"] >= 0.3 else "standing"
-    extra = " hand out" if c["hand_out"] >= 0.6 else (" photo" if c["photo"] else "")
+    if c["hand_out"] >= 0.6:
+        extra = " hand out" if c.get("hand_in_view", True) else " hand out beside the crop"
+    else:
+        extra = " photo" if c["photo"] else ""
     return f"{c['distance']:.1f}m facing {c['facing']:+.1f} {gait}{extra}"
 
 
