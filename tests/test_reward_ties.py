@@ -30,7 +30,7 @@ def test_a_campaign_records_the_reward_s_ties_and_its_report_says_what_they_cost
     assert r.returncode == 0, r.stderr
     r = _mdarqn("campaign", "run", "--run", str(run), "--quiet")
     assert r.returncode == 0, r.stderr
-    assert assert_reward_ties_agree(run) >= 3  # 60 steps of uniform behaviour hold a few wait-only ones (23 % of steps wait-only)
+    assert assert_reward_ties_agree(run) >= 3  # 60 uniform steps hold a few wait-only ones (23 % of steps)
     status = _mdarqn("campaign", "status", "--run", str(run))
     ties = json.loads((run / "testset" / "DONE.json").read_text())["metrics"]["ceiling"]["reward_ties"]
     assert f"({ties['accuracy']:.3f} with the reward's ties at random)" in status.stdout
