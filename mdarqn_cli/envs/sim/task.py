@@ -6,8 +6,9 @@ at the step's last frame, judged at the moment of decision, before the world mov
 order (the first that applies decides), follow the cases of the paper's Fig. 3 and the cues its agent
 learned (section VII-A: an ongoing activity, walking trajectory, body orientation and distance):
 
-1. **Someone holds out a hand** within reach (<= `hs_reach_max_m`), facing the robot, standing: shake
-   hands. Acceptable {handshake}; anything else leaves an offered hand hanging.
+1. **Someone holds out a hand** within reach (<= `hs_reach_max_m`), facing the robot, standing, the hand
+   itself inside the crop (`Cue.hand_in_view`): shake hands. Acceptable {handshake}; anything else leaves an
+   offered hand hanging. A hand held out beside the crop is not seen: that person falls to rule 3.
 2. **Someone is taking a photo** (camera held to the face): do not interrupt. Acceptable {wait, look},
    best wait. A wave or a hand would spoil the picture.
 3. **Someone stands or comes closer, facing the robot, within `engage_range_m`**, hand not out: greet and
