@@ -75,8 +75,8 @@ class SimConfig:
     patience_steps: tuple[int, int] = (2, 7)
 
     #: Engagement at which an engaged person standing within reach holds a hand out, and the decisions they
-    #: then wait with it out before giving up (2-5 decisions, numpy's half-open range; it was 1-3 until an offered
-    #: hand had to be inside the crop to count, which took a third of the hands held out out of the labels).
+    #: then wait with it out before giving up: 2-5 decisions (numpy's half-open range). It was 1-3 until an offered
+    #: hand had to be inside the crop to count; that check alone halved the steps labelled "hand held out".
     hs_e_ready: float = 0.45
     ready_patience_steps: tuple[int, int] = (2, 6)
     #: Engagement lost by someone whose offered hand was left hanging (they lower it and may try again later).

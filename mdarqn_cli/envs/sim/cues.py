@@ -15,8 +15,7 @@ watching those frames could see, and nothing of the hidden state (engagement, pa
   from the camera, so its bearing is about twice the torso's, and a person whose torso is in view often holds
   their hand out beside the crop (measured before this check: no pixel of the offered hand in the crop at 38 %
   of the uniform-behaviour steps then labelled "hand held out"; README "An offered hand counts only where the
-  crop shows it"). Only a hand the
-  network can see makes someone ready (`Cue.ready`).
+  crop shows it"). Only a hand the network can see makes someone ready (`Cue.ready`).
 
 Every field is computed from the poses that `write_people` draws (position, heading, joint angles) at the
 first and last frame, so two states whose renders are identical give identical cues.
