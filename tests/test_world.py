@@ -10,7 +10,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
+from hypothesis import HealthCheck, assume, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from mdarqn_cli.constants import FRAMES, HANDSHAKE, LOOK, WAIT, WAVE  # noqa: E402
@@ -112,6 +112,9 @@ def rendering_env():
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 10_000), steps=st.integers(0, 6), hidden=st.fixed_dictionaries(HIDDEN),
        who=st.integers(0, 5))
+# A hand held out beside the crop (CI found it when the labels first read Cue.hand_in_view): not a handshake.
+@example(seed=572, steps=3, who=0, hidden={"engagement": 0.0, "shook": False, "ready": False, "timer": 0,
+                                           "patience": 1, "interrupted": False, "age": 0, "wave_back": 0})
 def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidden, who):
     """Change a person's hidden state after the frames: the re-rendered last frame is identical, and so is
     the volunteers' judgement of it."""
@@ -128,7 +131,8 @@ def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidd
     # may take the slot of someone who just left (not yet dressed: the frames never showed them)
     assume({q.slot for q in crowd.active()} == set(env.frame_start))
     assume(all(q.dressed for q in crowd.active()))
-    before = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1), env.config)
+    before = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1,
+                                 hands=env.hands_in_view()), env.config)
     p = crowd.people[who]
     for k, v in hidden.items():
         setattr(p, k, v)
@@ -140,7 +144,8 @@ def test_labels_depend_only_on_what_is_rendered(rendering_env, seed, steps, hidd
     mujoco.mj_camlight(env.model, env.data)
     env._renderer.render(env.data, gray, depth)
     assert np.array_equal(gray, obs["gray"][-1]) and np.array_equal(depth, obs["depth"][-1])
-    after = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1), env.config)
+    after = task.oracle(observe(crowd, r.yaw, r.pitch, env.config, env.frame_start, (FRAMES - 1) * 0.1,
+                                hands=env.hands_in_view()), env.config)  # the hands as the re-posed frame shows them
     assert after == before == info["oracle"]
 
 
