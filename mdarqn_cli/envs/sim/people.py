@@ -347,7 +347,8 @@ class Crowd:
                     self._leave(p, rng)
                 elif (not p.ready and p.engagement >= cfg.hs_e_ready
                       and p.distance() <= cfg.stand_distance_m[1] + 0.3):
-                    # Ready: they step up to arm's length and, once there, hold a hand out.
+                    # Ready: they step up to arm's length in front of the robot's gaze (`offer_point`) and, once
+                    # there, hold a hand out.
                     p.ready = True
                     p.patience = p.timer = int(rng.integers(*cfg.ready_patience_steps))
                     goal = self.offer_point()
