@@ -108,11 +108,11 @@ def test_someone_ready_steps_up_in_front_of_the_robot_s_gaze():
     p.active, p.behaviour, p.speed = True, APPROACHING, 1.0
     p.pos, p.vel, p.heading, p.age, p.patience = np.array([3.0, 0.0]), np.zeros(2), 0.0, 0, 3
     p.goal = np.array([3.0, 0.3])
-    for _ in range(16):  # two decisions of eight frames
+    for frame in range(16):  # two decisions of eight frames; end_step would age the approach between them
         crowd.advance(0.1)
         if p.behaviour == ENGAGED:
             break
-        if _ == 7:
+        if frame == 7:
             p.age += 1
     assert p.behaviour == ENGAGED and math.hypot(*(p.pos - p.goal)) < 0.12
 
