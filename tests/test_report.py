@@ -64,11 +64,13 @@ def done(stage_dir: Path, day: int, metrics: dict) -> None:
 
 
 def write_collect(root: Path, day: int, steps: int, actions: list[int], success: int, failure: int,
-                  greedy_share: float) -> None:
+                  greedy_share: float, hands: dict | None = None) -> None:
     d = root / f"day_{day:02d}" / "collect"
     summary = {"steps": steps, "actions": actions, "handshake_success": success, "handshake_failure": failure,
                "greedy_share": greedy_share, "reward_sum": success - 0.1 * failure, "epsilon_first": 1.0,
                "epsilon_last": 0.9, "logged_only": False}
+    if hands is not None:
+        summary["hands_in_view"] = hands
     d.mkdir(parents=True)
     (d / "summary.json").write_text(json.dumps(summary))
     done(d, day, {k: summary[k] for k in ("steps", "actions", "handshake_success", "handshake_failure",
@@ -164,10 +166,13 @@ def test_mean_std_is_the_sample_standard_deviation():
 
 def test_collection_table_shows_each_day_beside_the_real_robot(tmp_path):
     root = make_campaign(tmp_path / "c", days=3)
-    write_collect(root, 1, 10, [1, 2, 3, 4], 1, 3, 0.2)
-    write_collect(root, 2, 30, [5, 5, 10, 10], 6, 2, 0.6)
+    write_collect(root, 1, 10, [1, 2, 3, 4], 1, 3, 0.2, hands={"steps": 3, "offered": 2, "taken": 1})
+    write_collect(root, 2, 30, [5, 5, 10, 10], 6, 2, 0.6)  # a summary from before hands_in_view
     t = collection_table(read_run(root))
     d1 = t.row("1")
+    assert d1["Hand in view: steps/offered/taken"] == "3/2/1"
+    assert t.row("2")["Hand in view: steps/offered/taken"] == "n/a"
+    assert t.row("all")["Hand in view: steps/offered/taken"] == "3/2/1"  # summed over the days that have it
     assert d1["Steps"] == "10" and d1["W/L/H/S"] == "1/2/3/4"
     assert d1["HS success/failure"] == "1/3"
     assert d1["HS success ratio"] == "0.250"  # 1 / (1 + 3)
@@ -510,6 +515,9 @@ def test_report_of_a_real_smoke_campaign(tmp_path):
     run = read_run(tmp_path / "smoke")
     summary = json.loads((tmp_path / "smoke" / "day_01" / "collect" / "summary.json").read_text())
     assert collection_table(run).row("1")["Steps"] == str(summary["steps"]) == str(cfg.steps_on(1))
+    hv = summary["hands_in_view"]  # the simulated log holds the volunteers' labels
+    assert hv["taken"] <= min(hv["offered"], summary["handshake_success"]) and hv["offered"] <= summary["actions"][3]
+    assert hv["offered"] <= hv["steps"] <= summary["steps"]
     metrics = json.loads((tmp_path / "smoke" / "day_01" / "evaluate" / "metrics.json").read_text())
     acc = metrics["test"]["fused"]["accuracy"]
     assert evaluation_table(run).row("1")["Accuracy"] == (f"{acc:.3f}" if acc is not None else "n/a")

@@ -83,30 +83,50 @@ def day_state(rec: DayRecord) -> str:
 def collection_table(run: RunData) -> Table:
     """Per day of collection: steps, action counts, handshake outcomes, exploration; the real robot beside."""
     cols = ["Day", "Steps", ACTION_LETTERS, "HS success/failure", "HS success ratio", "Exploration rate",
-            "Robot steps", f"Robot {ACTION_LETTERS}", "Robot HS success/failure", "Robot HS success ratio"]
+            "Hand in view: steps/offered/taken", "Robot steps", f"Robot {ACTION_LETTERS}", "Robot HS success/failure",
+            "Robot HS success ratio"]
     rows = []
     steps, acts, succ, fail, greedy, collected = 0, [0, 0, 0, 0], 0, 0, 0.0, []
+    hands, hands_days = [0, 0, 0], 0
     for rec in run.days:
         c = rec.collect
         if c is None:
-            rows.append([str(rec.day), *[rec.states["collect"]] * 5, *_robot_cells([rec.day])])
+            rows.append([str(rec.day), *[rec.states["collect"]] * 6, *_robot_cells([rec.day])])
             continue
         n, a = int(c.get("steps", 0)), [int(x) for x in c.get("actions", [0, 0, 0, 0])]
         s, f = int(c.get("handshake_success", 0)), int(c.get("handshake_failure", 0))
+        hv = c.get("hands_in_view")
         rows.append([str(rec.day), str(n), "/".join(map(str, a)), f"{s}/{f}", fmt(rec.collect_ratio),
-                     fmt(rec.exploration_rate), *_robot_cells([rec.day])])
+                     fmt(rec.exploration_rate), _hands_cell(hv), *_robot_cells([rec.day])])
+        if hv is not None:
+            hands = [x + int(hv[k]) for x, k in zip(hands, HANDS_KEYS, strict=True)]
+            hands_days += 1
         steps, succ, fail = steps + n, succ + s, fail + f
         acts = [x + y for x, y in zip(acts, a, strict=True)]
         greedy += float(c.get("greedy_share", 0.0)) * n
         collected.append(rec.day)
     rows.append(["all", str(steps), "/".join(map(str, acts)), f"{succ}/{fail}", fmt(ratio(succ, succ + fail)),
-                 fmt(1 - greedy / steps if steps else None), *_robot_cells(collected)])
+                 fmt(1 - greedy / steps if steps else None),
+                 _hands_cell(dict(zip(HANDS_KEYS, hands, strict=True)) if hands_days else None),
+                 *_robot_cells(collected)])
     note = (f"{ACTION_LETTERS} = steps of each action: {ACTION_LEGEND}; HS = handshakes; success ratio = successful "
-            "/ (successful + failed); exploration rate = share of non-greedy (epsilon) steps. Real robot = "
+            "/ (successful + failed); exploration rate = share of non-greedy (epsilon) steps; hand in view = "
+            "the steps labelled \"hand held out\" (a hand the crop shows: the only states where a handshake is "
+            "right), at how many of them a hand was offered and at how many it was taken: the successes a "
+            "learner can tell a ready person from (n/a: the log holds no labels). Real robot = "
             "the same day of the paper's 14-day campaign (the authors' released histories); the row `all` "
             "sums, on both sides, the days this campaign has collected.")
     return Table("Collection per day: simulation vs the real robot", cols, rows, note,
-                 groups=[("", 1), ("This campaign (simulation)", 5), ("Real robot (paper)", 4)])
+                 groups=[("", 1), ("This campaign (simulation)", 6), ("Real robot (paper)", 4)])
+
+
+#: The fields of collect's `hands_in_view` summary, in the table's order.
+HANDS_KEYS = ("steps", "offered", "taken")
+
+
+def _hands_cell(hv: dict | None) -> str:
+    """"steps/offered/taken" of a `hands_in_view` summary, n/a without one."""
+    return "n/a" if hv is None else "/".join(str(int(hv[k])) for k in HANDS_KEYS)
 
 
 def _robot_cells(days: list[int]) -> list[str]:

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
+from mdarqn_cli.constants import HANDSHAKE
 from mdarqn_cli.errors import StageFailed
 from mdarqn_cli.protocol.atomic import write_json
 from mdarqn_cli.protocol.checkpoint import collect_resume_point
@@ -249,14 +250,30 @@ def _parallel_episodes(cfg, day, state: Path | None, eps_ranges, done_eps):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def hands_in_view(recs: list[dict]) -> dict[str, int] | None:
+    """Of a day's steps, those whose volunteers' label is "hand held out" (the oracle's acceptable set is
+    {handshake} alone: task.py's rule 1, a hand the crop shows): how many there were, at how many a hand was
+    offered, at how many it was taken. The experiences a learner can tell a ready person from; None where the
+    log holds no labels (a recorded environment without the oracle)."""
+    labelled = [r for r in recs if isinstance(r.get("oracle"), dict)]
+    if not labelled:
+        return None
+    ready = [r for r in labelled if list(r["oracle"].get("acceptable", [])) == [HANDSHAKE]]
+    offered = [r for r in ready if int(r["action"]) == HANDSHAKE]
+    return {"steps": len(ready), "offered": len(offered),
+            "taken": sum(1 for r in offered if r.get("handshake") == "success")}
+
+
 def summarize(log_path: Path) -> dict[str, Any]:
-    """Per-day figures: steps, action counts, handshake successes / failures, exploration share."""
+    """Per-day figures: steps, action counts, handshake successes / failures, exploration share, and the
+    steps where a hand was held out in view (`hands_in_view`)."""
     from mdarqn_cli.data.logs import InteractionLogReader
 
     recs = InteractionLogReader(log_path).records()
     counts = Counter(int(r["action"]) for r in recs)
     n = len(recs)
     return {
+        "hands_in_view": hands_in_view(recs),
         "steps": n,
         "actions": [counts.get(a, 0) for a in range(4)],
         "handshake_success": sum(1 for r in recs if r.get("handshake") == "success"),
