@@ -32,8 +32,14 @@ def test_lines_every_interval_with_rate_and_eta():
     p.stage_finished(3, "learn", 3725, {})
     p.stage_finished(3, "evaluate", 41, {"accuracy": 0.5125})
     p.stage_finished(0, "testset", 2, {})
+    p.stage_finished(1, "collect", 98, {"handshake_success": 42, "handshake_failure": 407,
+                                        "hands_in_view": {"steps": 163, "offered": 40, "taken": 37}})
+    p.stage_finished(2, "collect", 5, {"handshake_success": 0, "handshake_failure": 3, "hands_in_view": None})
     assert out.getvalue().splitlines()[1:] == ["day 3 learn: done in 1h02m", "day 3 evaluate: done in 41s, "
-                                               "accuracy 0.512", "test set: done in 2s"]
+                                               "accuracy 0.512", "test set: done in 2s",
+                                               "day 1 collect: done in 1m38s, 42 of 449 hands taken, a hand in view "
+                                               "at 163 steps (37 taken)",
+                                               "day 2 collect: done in 5s, 0 of 3 hands taken"]
 
 
 def test_duration():

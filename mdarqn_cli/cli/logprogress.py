@@ -50,7 +50,22 @@ class LogProgress:
     def stage_finished(self, day: int, stage: str, seconds: float, metrics: dict[str, Any]) -> None:
         where = "test set" if stage == "testset" else f"day {day} {stage}"
         extra = f", accuracy {metrics['accuracy']:.3f}" if isinstance(metrics.get("accuracy"), float) else ""
+        if stage == "collect":
+            extra = collect_extra(metrics)
         self._write(f"{where}: done in {duration(seconds)}{extra}")
+
+
+def collect_extra(metrics: dict[str, Any]) -> str:
+    """`, 42 of 449 hands taken, a hand in view at 163 steps (37 taken)`: what a learner gets to tell a ready
+    person from (collect's `hands_in_view`); empty without the counts."""
+    s, f = metrics.get("handshake_success"), metrics.get("handshake_failure")
+    if not isinstance(s, int) or not isinstance(f, int):
+        return ""
+    out = f", {s} of {s + f} hands taken"
+    hv = metrics.get("hands_in_view")
+    if isinstance(hv, dict):
+        out += f", a hand in view at {hv['steps']} steps ({hv['taken']} taken)"
+    return out
 
 
 class _LogBar:

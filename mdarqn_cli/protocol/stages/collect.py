@@ -103,7 +103,7 @@ def run(ctx) -> dict[str, Any]:
     summary = summarize(log_path)
     write_json(work / "summary.json", summary)
     return {k: summary[k] for k in ("steps", "actions", "handshake_success", "handshake_failure",
-                                     "greedy_share", "reward_sum")}
+                                     "greedy_share", "reward_sum", "hands_in_view")}
 
 
 @contextmanager
