@@ -273,7 +273,6 @@ def summarize(log_path: Path) -> dict[str, Any]:
     counts = Counter(int(r["action"]) for r in recs)
     n = len(recs)
     return {
-        "hands_in_view": hands_in_view(recs),
         "steps": n,
         "actions": [counts.get(a, 0) for a in range(4)],
         "handshake_success": sum(1 for r in recs if r.get("handshake") == "success"),
@@ -283,4 +282,5 @@ def summarize(log_path: Path) -> dict[str, Any]:
         "epsilon_first": recs[0].get("epsilon") if n else None,
         "epsilon_last": recs[-1].get("epsilon") if n else None,
         "logged_only": any(r.get("logged_only") for r in recs),
+        "hands_in_view": hands_in_view(recs),
     }
