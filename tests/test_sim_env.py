@@ -170,9 +170,10 @@ def test_a_person_ready_to_shake_hands_holds_a_hand_out_in_the_depth_image():
             torso = e._torso[0]
             drawn = int((e._renderer.segment(e.data) == torso).sum())
             pixels[ready] = (e.person_pixels()[0], drawn)
-        # Torso front at about 1.3 - 0.11 - 0.13 (camera ahead of the body axis) = 1.06 m; the held-out
-        # hand reaches about half a metre closer.
-        assert nearest[False] > 1000
+        # Chest front at about 1.3 - 0.15 - 0.12 (camera ahead of the body axis) = 1.03 m, the relaxed hands
+        # (0.19 m forward, at hip height, where the camera's downward pitch shortens z-depth a little) about as
+        # near; the held-out hand reaches about half a metre closer.
+        assert nearest[False] > 950
         assert nearest[True] < 850
         assert pixels[True][0] == pixels[False][0]  # same torso, same place: the same count without arms
         assert pixels[True][1] < pixels[False][1] - 500  # drawn with arms, the offered hand covers the torso

@@ -15,8 +15,9 @@ acceptable set instead: the loss is -log P(the choice is acceptable) = -log sum_
 taught distinctions that the scoring does not ask for, and that one modality shows far less than the other:
 where someone stands near, facing the robot (best wave) or facing away (best wait), "look" is acceptable for
 both, but cross-entropy on the best action never names it. A person facing the robot and the same person facing
-away differ in 18 % of the grey crop's pixels at 1.2 m (the face or the hair) and in 8 % of the depth crop's (where
-the arms hang: the torso is a symmetric box). Measured on a validation split (README, "The simulated world").
+away, 1.2 m ahead, differ in 27 % of the grey crop's pixels by 8 levels or more and in 29 % of the depth crop's by
+15 mm or more (the face or the hair, the chest, the relaxed arms' forward bend), against 18 % and 19 % while the
+torso was a box symmetric front to back. Measured on a validation split (README, "The simulated world").
 
 `shift` (`--shift PX`, default 0) moves each training sample's 8-frame stack by a random offset of up to PX
 pixels, as the campaign's random crops do (paper V-E), without their mirror. Measured on a validation split

@@ -7,7 +7,8 @@ watching those frames could see, and nothing of the hidden state (engagement, pa
 - in view: at least a quarter of the torso's width inside the network's input (the 198x198 centre crop of
   the 320x240 head camera: |tan| <= 99/297 = 1/3 on both axes) and not behind a nearer person's torso,
   0.5-`judge_range_m` metres ahead;
-- distance and bearing (the depth image), facing (the torso is wider than deep; hair at the back);
+- distance and bearing (the depth image), facing (the torso is wider than deep; at the front a rounded chest,
+  a nose, feet and the relaxed arms' forward bend, hair at the back: `scene._person_xml`);
 - gait over the eight frames: speed and radial velocity (walking towards, across, away);
 - arm cues as rendered: a right hand held out (shoulder flexion toward the robot), a camera held to the
   face with both hands (photo), a raised waving left arm;

@@ -33,8 +33,10 @@ ALIKE_SHADES = np.array([0.25, 0.3, 0.75, 0.15])
 JOINTS = ("rsf", "rsa", "re", "lsf", "lsa", "le", "rhip", "lhip")
 
 
-#: Arm and leg angles of someone standing still (JOINTS order); `Crowd._pose` starts from a copy.
-_REST_POSE = np.array([0.05, 0.08, 0.15, 0.05, 0.08, 0.15, 0.0, 0.0])
+#: Arm and leg angles of someone standing still (JOINTS order); `Crowd._pose` starts from a copy. The elbows
+#: are bent forward (0.55 rad), as relaxed arms hang, so that the hands show which way someone faces (scene's
+#: `_person_xml`); the right shoulder stays below `HAND_OUT_SHOULDER[0]`, so at rest no hand is out.
+_REST_POSE = np.array([0.08, 0.08, 0.55, 0.08, 0.08, 0.55, 0.0, 0.0])
 
 
 def wrap(a: float) -> float:

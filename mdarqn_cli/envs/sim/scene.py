@@ -29,7 +29,14 @@ HIDDEN_Z = -200.0
 
 def _person_xml(i: int) -> str:
     """One person: torso box (wider than deep, so orientation shows), head with hair at the back,
-    hinged legs (gait) and arms (shoulder flexion + abduction, elbow flexion)."""
+    hinged legs (gait) and arms (shoulder flexion + abduction, elbow flexion).
+
+    The front shows in both modalities, also where the crop holds only the torso (a person within about
+    1.5 m): a rounded chest stands 4 cm proud of the flat back, a nose 3.5 cm proud of the face, feet
+    point forward, and relaxed arms hang with the elbows bent forward (`people._REST_POSE`), so that the
+    hands are about 0.2 m nearer the camera than the torso when someone faces it and behind it when they
+    turn away. Before, the torso was a box symmetric front to back and the oracle's "facing" read a
+    heading the depth image could not show (README "A visible front")."""
     p = f"p{i}"
     arms = []
     for side, y, abd in (("r", -0.235, "-1 0 0"), ("l", 0.235, "1 0 0")):
@@ -52,13 +59,17 @@ def _person_xml(i: int) -> str:
       <body name="{p}_{side}leg" pos="0 {y} 0.88">
         <joint name="{p}_{side}hip" axis="0 -1 0"/>
         <geom name="{p}_{side}leg" type="capsule" fromto="0 0 0 0 0 -0.81" size="0.065" material="{p}_legs"/>
+        <geom name="{p}_{side}foot" type="box" pos="0.07 0 -0.855" size="0.115 0.045 0.025" material="{p}_legs"/>
       </body>""")
     return f"""
     <body name="{p}" mocap="true" pos="0 0 {HIDDEN_Z}">
       <geom name="{p}_torso" type="box" pos="0 0 1.21" size="0.11 0.19 0.26" material="{p}_shirt"/>
+      <geom name="{p}_chest" type="capsule" fromto="0.06 -0.11 1.33 0.06 0.11 1.33" size="0.09"
+            material="{p}_shirt"/>
       <geom name="{p}_hips" type="box" pos="0 0 0.92" size="0.10 0.16 0.07" material="{p}_legs"/>
       <geom name="{p}_head" type="sphere" pos="0.01 0 1.615" size="0.10" material="{p}_skin"/>
       <geom name="{p}_hair" type="sphere" pos="-0.035 0 1.645" size="0.093" material="{p}_hair"/>
+      <geom name="{p}_nose" type="box" pos="0.115 0 1.60" size="0.03 0.017 0.028" material="{p}_skin"/>
       {''.join(legs)}{''.join(arms)}
     </body>"""
 
