@@ -32,10 +32,10 @@ def env():
 
 
 def _render_one(env: SocialInteractionEnv, heading_offset: float | None, distance: float
-                ) -> tuple[np.ndarray, float]:
+                ) -> tuple[np.ndarray, float, int]:
     """The depth crop (mm) with one standing person `distance` metres along the camera's axis, turned
-    `heading_offset` from facing it (0: facing the camera, pi: back turned; None: nobody there); and that
-    person's height."""
+    `heading_offset` from facing it (0: facing the camera, pi: back turned; None: nobody there); that
+    person's height; and their torso's pixels in the ceiling observer's segmentation pass."""
     env.reset(seed=3)
     crowd, robot = env.crowd, env.robot
     keep = crowd.people[0]
@@ -55,14 +55,17 @@ def _render_one(env: SocialInteractionEnv, heading_offset: float | None, distanc
     depth = np.empty((HEIGHT, WIDTH), np.uint16)
     env._renderer.render(env.data, gray, depth)
     y0, x0 = (HEIGHT - CROP) // 2, (WIDTH - CROP) // 2
-    return depth[y0:y0 + CROP, x0:x0 + CROP].astype(np.int64), keep.height
+    return depth[y0:y0 + CROP, x0:x0 + CROP].astype(np.int64), keep.height, env.person_pixels()[0][1]
 
 
 def test_someone_facing_the_camera_is_nearer_at_the_front_than_one_who_turns_away(env):
-    empty, _ = _render_one(env, None, 1.2)
-    front, h = _render_one(env, 0.0, 1.2)
-    back, h2 = _render_one(env, math.pi, 1.2)
+    empty, _, _ = _render_one(env, None, 1.2)
+    front, h, torso_front = _render_one(env, 0.0, 1.2)
+    back, h2, torso_back = _render_one(env, math.pi, 1.2)
     assert h == h2
+    # The ceiling observer reads who is in view off the torso box's pixels with the front's parts left out
+    # (scene.ARM_GROUP): a box symmetric front to back covers the same pixels either way.
+    assert torso_front == torso_back > 1000
     k = h / 1.72
     both = (np.abs(front - empty) > 50) & (np.abs(back - empty) > 50)   # the person's pixels in both pictures
     # Down the crop's middle column (the camera pitches down, so compare pixel by pixel, not nearest points):

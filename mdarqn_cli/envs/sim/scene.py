@@ -20,8 +20,10 @@ N_WALLS = 4
 N_FURNITURE = 16
 #: Nominal person height (top of the head) at scale 1; a person of height h is the template scaled by h/1.72.
 PERSON_HEIGHT = 1.72
-#: MuJoCo geom group of people's arms: drawn like the rest (groups 0-2 are visible by default), and left out
-#: of the ceiling observer's segmentation pass so that an arm neither hides its own torso nor counts as one.
+#: MuJoCo geom group of people's arms and of the parts that show which way they face (chest, nose, feet): drawn
+#: like the rest (groups 0-2 are visible by default), and left out of the ceiling observer's segmentation pass so
+#: that they neither hide their own torso nor count as one (the torso's silhouette there is the box's, as the
+#: oracle's in-view test assumes).
 ARM_GROUP = 1
 #: Where unused geoms and absent people wait: below the floor and beyond the far clipping plane.
 HIDDEN_Z = -200.0
@@ -59,17 +61,19 @@ def _person_xml(i: int) -> str:
       <body name="{p}_{side}leg" pos="0 {y} 0.88">
         <joint name="{p}_{side}hip" axis="0 -1 0"/>
         <geom name="{p}_{side}leg" type="capsule" fromto="0 0 0 0 0 -0.81" size="0.065" material="{p}_legs"/>
-        <geom name="{p}_{side}foot" type="box" pos="0.07 0 -0.855" size="0.115 0.045 0.025" material="{p}_legs"/>
+        <geom name="{p}_{side}foot" type="box" pos="0.07 0 -0.855" size="0.115 0.045 0.025" material="{p}_legs"
+              group="{ARM_GROUP}"/>
       </body>""")
     return f"""
     <body name="{p}" mocap="true" pos="0 0 {HIDDEN_Z}">
       <geom name="{p}_torso" type="box" pos="0 0 1.21" size="0.11 0.19 0.26" material="{p}_shirt"/>
       <geom name="{p}_chest" type="capsule" fromto="0.06 -0.11 1.33 0.06 0.11 1.33" size="0.09"
-            material="{p}_shirt"/>
+            material="{p}_shirt" group="{ARM_GROUP}"/>
       <geom name="{p}_hips" type="box" pos="0 0 0.92" size="0.10 0.16 0.07" material="{p}_legs"/>
       <geom name="{p}_head" type="sphere" pos="0.01 0 1.615" size="0.10" material="{p}_skin"/>
       <geom name="{p}_hair" type="sphere" pos="-0.035 0 1.645" size="0.093" material="{p}_hair"/>
-      <geom name="{p}_nose" type="box" pos="0.115 0 1.60" size="0.03 0.017 0.028" material="{p}_skin"/>
+      <geom name="{p}_nose" type="box" pos="0.115 0 1.60" size="0.03 0.017 0.028" material="{p}_skin"
+            group="{ARM_GROUP}"/>
       {''.join(legs)}{''.join(arms)}
     </body>"""
 
