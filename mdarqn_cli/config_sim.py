@@ -86,6 +86,13 @@ class SimConfig:
     #: camera (`Crowd.offer_point`; a hand beside the crop does not count as offered, `cues.Cue.hand_in_view`).
     offer_distance_m: float = 0.95
     offer_bearing_rad: float = -0.1
+    #: Someone holding out a hand keeps it in front of the robot's gaze: when the robot has turned by more than
+    #: `offer_follow_rad` since they chose their offer point (above), they step back in front of its gaze as the
+    #: frames just played show it. Without it (0) a robot whose head turns toward movement on exploratory steps
+    #: (paper V-B) leaves most offered hands beside the crop: under uniform actions with stimulus steering at every
+    #: step, a hand was in view at 7.5 % of 1,600 steps, against 19.4 % with the head still (README "Offered hands
+    #: follow the robot's gaze"). A robot that never turns sees the same world either way.
+    offer_follow_rad: float = 0.15
     #: A photographer who was not interrupted turns to the robot afterwards with this probability.
     photo_then_engage: float = 0.6
     #: Engagement lost by everyone who sees the robot wave when nobody it faces can answer.
@@ -162,6 +169,8 @@ class SimConfig:
             raise UserError(f"sim.dressed_alike: {self.dressed_alike!r} must be true or false")
         if not isinstance(self.put_off_steps, int) or self.put_off_steps < 0:
             raise UserError(f"sim.put_off_steps: {self.put_off_steps!r} must be a whole number >= 0")
+        if not 0 <= self.offer_follow_rad <= math.pi:
+            raise UserError(f"sim.offer_follow_rad: {self.offer_follow_rad} is outside [0, pi] (0: hands stay put)")
         lo, hi = self.ready_patience_steps
         if not 1 <= lo < hi:
             raise UserError("sim.ready_patience_steps: need 1 <= low < high")

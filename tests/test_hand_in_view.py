@@ -13,7 +13,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from mdarqn_cli.constants import CROP, HANDSHAKE, HEIGHT, LOOK, N_ACTIONS, WAVE, WIDTH  # noqa: E402
+from mdarqn_cli.constants import CROP, HANDSHAKE, HEIGHT, LOOK, N_ACTIONS, WAIT, WAVE, WIDTH  # noqa: E402
 from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv, task  # noqa: E402
 from mdarqn_cli.envs.sim.cues import Cue  # noqa: E402
 from mdarqn_cli.envs.sim.people import APPROACHING, ENGAGED, Crowd  # noqa: E402
@@ -115,6 +115,40 @@ def test_someone_ready_steps_up_in_front_of_the_robot_s_gaze():
         if frame == 7:
             p.age += 1
     assert p.behaviour == ENGAGED and math.hypot(*(p.pos - p.goal)) < 0.12
+
+
+@pytest.mark.parametrize("follow", [0.15, 0.0])
+def test_an_offered_hand_follows_the_robot_s_gaze(follow):
+    """`sim.offer_follow_rad`: someone holding out a hand, when the robot turns its body by pi/6 (as stimulus steering
+    does, paper V-B), steps back in front of its gaze and holds the hand out again inside the crop within three
+    decisions, and is labelled ready again. Without it they stay where they stood: their hand, at the old gaze's
+    -0.1 rad, is now -0.62 rad off the camera's axis, beyond the crop's half-angle atan(1/3) = 0.32 rad."""
+    cfg = SimConfig(layouts=("corridor",), max_people=1, arrival_rate=0.0, offer_follow_rad=follow)
+    env = SocialInteractionEnv(cfg, render=False)
+    try:
+        env.reset(seed=2)
+        p = env.crowd.people[0]
+        for q in env.crowd.people:
+            q.active = q is p
+        p.active, p.dressed, p.behaviour, p.shook, p.ready = True, False, ENGAGED, False, True
+        p.pos, p.vel, p.face_point = env.crowd.offer_point(), np.zeros(2), np.zeros(2)
+        p.heading = math.atan2(-p.pos[1], -p.pos[0])
+        p.engagement, p.timer, p.patience = 0.9, 20, 20
+        for _ in range(2):
+            _, _, _, _, info = env.step(WAIT)
+        assert env.hands_in_view()[0] and info["oracle"]["acceptable"] == [HANDSHAKE]
+        env.steer(math.pi / 6, 0.0)
+        _, _, _, _, info = env.step(WAIT)
+        assert not env.hands_in_view()[0]   # the turn left the hand beside the crop
+        seen = []
+        for _ in range(3):
+            _, _, _, _, info = env.step(WAIT)
+            seen.append(env.hands_in_view().get(0, False) and info["oracle"]["acceptable"] == [HANDSHAKE])
+        assert any(seen) == (follow > 0), seen
+        if follow:
+            assert math.hypot(*(p.pos - env.crowd.offer_point())) < 0.7   # arrived (or held off the spot)
+    finally:
+        env.close()
 
 
 def test_the_contact_sheet_says_when_a_hand_is_held_out_beside_the_crop():

@@ -131,6 +131,7 @@ class SocialInteractionEnv(gym.Env):
         self.crowd.react(action, d["yaw"], d["target"], success, self._step_rng(1), d["acceptable"])
         obs = self._play(action)
         self._steps += 1
+        self.crowd.see_gaze(self.robot.yaw)
         self.crowd.end_step(self._step_rng(0))
         info = self._next_decision(obs)
         shake = None if action != HANDSHAKE else ("success" if success else "failure")

@@ -73,6 +73,8 @@ class Person:
     interrupted: bool = False
     #: Decisions left during which a misplaced gesture they saw keeps them from coming over on their own.
     put_off: int = 0
+    #: The robot's gaze (world yaw) when they chose where to hold out their hand (`Crowd.offer_point`).
+    offer_yaw: float = 0.0
     #: Shirt, trousers, skin, hair shades; `dressed` is False until the model shows this person's looks.
     shades: np.ndarray = field(default_factory=lambda: np.full(4, 0.5))
     dressed: bool = False
@@ -241,10 +243,17 @@ class Crowd:
 
     def offer_point(self) -> np.ndarray:
         """Where someone who decided to shake hands stands: `offer_distance_m` in front of the robot's gaze as
-        they last saw it (`react`'s yaw), `offer_bearing_rad` to its side, so that the right hand they hold out
-        is in front of the camera (`cues.Cue.hand_in_view`)."""
+        they last saw it (`react`'s yaw, or with `offer_follow_rad` the gaze of the frames just played,
+        `see_gaze`), `offer_bearing_rad` to its side, so that the right hand they hold out is in front of the
+        camera (`cues.Cue.hand_in_view`)."""
         a = self.robot_yaw + self.cfg.offer_bearing_rad
         return np.array([math.cos(a), math.sin(a)]) * self.cfg.offer_distance_m
+
+    def see_gaze(self, yaw: float) -> None:
+        """The robot's gaze (world yaw) over the frames just played, after any steering: with `offer_follow_rad`
+        it is where a ready person steps to (`offer_point`); without it people keep the gaze of the decision."""
+        if self.cfg.offer_follow_rad > 0:
+            self.robot_yaw = float(yaw)
 
     def _step_in(self, p: Person, rng: np.random.Generator) -> None:
         """An engaged person who stands too far for a handshake steps up to arm's length."""
@@ -345,13 +354,19 @@ class Crowd:
                     p.ready = False
                     p.engagement = max(0.0, p.engagement - cfg.ignored_annoyance)
                     p.timer = int(rng.integers(*cfg.patience_steps))
+                elif (p.ready and cfg.offer_follow_rad > 0
+                      and abs(wrap(self.robot_yaw - p.offer_yaw)) > cfg.offer_follow_rad):
+                    # The robot turned away from an offered hand: step back in front of its gaze, hand lowered
+                    # on the way, and hold it out again on arrival (the arrival restarts their patience).
+                    p.offer_yaw = self.robot_yaw
+                    p.behaviour, p.age, p.goal = APPROACHING, 0, self.offer_point()
                 elif not p.ready and (p.engagement < cfg.leave_threshold or (p.timer <= 0 and rng.random() < 0.4)):
                     self._leave(p, rng)
                 elif (not p.ready and p.engagement >= cfg.hs_e_ready
                       and p.distance() <= cfg.stand_distance_m[1] + 0.3):
                     # Ready: they step up to arm's length in front of the robot's gaze (`offer_point`) and, once
                     # there, hold a hand out.
-                    p.ready = True
+                    p.ready, p.offer_yaw = True, self.robot_yaw
                     p.patience = p.timer = int(rng.integers(*cfg.ready_patience_steps))
                     goal = self.offer_point()
                     if np.hypot(*(goal - p.pos)) > 0.1:
