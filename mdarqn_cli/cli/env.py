@@ -170,6 +170,10 @@ def probe(
     epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
+    lr: float = typer.Option(1e-3, "--lr", metavar="LR", help="Adam's learning rate at the first update."),
+    schedule: str = typer.Option("cosine", "--schedule", metavar="cosine|constant",
+                                 help="The learning rate over the updates: decayed to 0 along half a cosine, or "
+                                      "held at --lr."),
     shift: int = typer.Option(0, "--shift", metavar="PX",
                               help="Move each training sample by a random offset of up to PX pixels (0-40; edges "
                                    "replicated), the shift the campaign's random crops give. 0: centre crops only."),
@@ -195,31 +199,38 @@ def probe(
     0.85, TPR >= 0.8, FPR <= 0.05). With --config or --set, of that world variant (the report's "world" names
     what differs from the built-in world)."""
     from mdarqn_cli.errors import UserError
-    from mdarqn_cli.evaluation.probe import TARGETS
+    from mdarqn_cli.evaluation.probe import SCHEDULES, TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
 
     if target not in TARGETS:
         raise UserError(f"--target must be one of {', '.join(TARGETS)} (got {target!r})")
+    if schedule not in SCHEDULES:
+        raise UserError(f"--schedule must be one of {', '.join(SCHEDULES)} (got {schedule!r})")
+    if not 0 < lr <= 1:
+        raise UserError(f"--lr must be in (0, 1] (got {lr})")
     if steps < 32 or test_steps < 1 or epochs < 1:
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
     cfg = simulated_config(config, overrides)
-    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, shift=shift, target=target, input_norm=input_norm,
-                       sim=cfg.env.sim, progress=RichProgress(quiet or as_json))
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, shift=shift,
+                       target=target, input_norm=input_norm, sim=cfg.env.sim, progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
     elif as_json:
         typer.echo(json.dumps(report, indent=2))
     else:
-        per = "  ".join(f"{m}: {_v(x['accuracy'])}" for m, x in report["per_stream"].items())
+        per = "  ".join(f"{m}: {_v(x['accuracy'])} (W/L/H/S {'/'.join(map(str, x['chosen']))})"
+                        for m, x in report["per_stream"].items())
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
                           for r, x in report["per_rule"].items())
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
-                   f"best constant {_v(report['best_constant_accuracy'])}\n"
+                   f"best constant {_v(report['best_constant_accuracy'])}  "
+                   f"chosen W/L/H/S {'/'.join(map(str, report['chosen']))}\n"
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
-                   f"{report['updates_per_stream']} updates per stream ({report['precision']}, trained on the "
+                   f"{report['updates_per_stream']} updates per stream ({report['precision']}, Adam {report['lr']:g} "
+                   f"{report['schedule']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}), "
                    f"{report['seconds']:.0f} s\n"

@@ -32,6 +32,7 @@ campaign config records; the report's `world` names the keys that differ from th
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from collections.abc import Callable
@@ -164,6 +165,19 @@ def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
 
 #: What `env probe --target` may train the streams on (the module docstring).
 TARGETS = ("best", "acceptable")
+#: How the learning rate moves over a stream's updates (`learning_rate`).
+SCHEDULES = ("cosine", "constant")
+
+
+def learning_rate(k: int, total: int, lr: float, schedule: str = "cosine") -> float:
+    """The learning rate of update k (0-based) of `total`: `lr` throughout ("constant"), or decayed from `lr`
+    towards 0 along half a cosine, lr * (1 + cos(pi k / total)) / 2 ("cosine"): lr at the first update, lr / 2
+    half-way, near 0 at the last, so the network the probe scores is not one wherever the last steps left it."""
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
+    if schedule == "constant":
+        return float(lr)
+    return float(lr) * 0.5 * (1.0 + math.cos(math.pi * k / max(int(total), 1)))
 
 
 def acceptable_mask(acceptable: list[list[int]]) -> np.ndarray:
@@ -184,11 +198,11 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
-                 advance: Callable[[int], None] | None = None) -> Any:
+                 schedule: str = "constant", advance: Callable[[int], None] | None = None) -> Any:
     """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
-    each frame (`networks.standardise_frames`)."""
+    each frame (`networks.standardise_frames`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
     import torch
 
     from mdarqn_cli.agent.networks import MDARQNStream, input_norm_for
@@ -201,6 +215,8 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     n = len(data.best)
+    total = epochs * (n // batch)
+    k = 0
     labels = torch.from_numpy(data.best)
     mask = torch.from_numpy(acceptable_mask(data.acceptable))
     for _ in range(epochs):
@@ -215,7 +231,10 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
                 loss = torch.nn.functional.cross_entropy(logits, labels[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(k, total, lr, schedule)
             opt.step()
+            k += 1
             if advance:
                 advance(1)
     return net
@@ -239,6 +258,12 @@ def scores(chosen: np.ndarray, acceptable: list[list[int]]) -> dict[str, float |
     return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"]}
 
 
+def chosen_counts(chosen: np.ndarray) -> list[int]:
+    """How many test steps chose each action, [wait, look, wave, handshake]: a stream that chose one action at
+    every step has learnt nothing of its frames, whatever its accuracy (which is then that constant's)."""
+    return np.bincount(np.asarray(chosen, np.int64), minlength=N_ACTIONS).tolist()
+
+
 def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
     """Accuracy of `chosen` on the steps each oracle rule decided (task.py's rules 1-6): which cue the
     network has not learnt to see. Keys are the rule numbers as strings (JSON objects)."""
@@ -253,9 +278,9 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
-          batch: int = 32, lr: float = 3e-4, streams: tuple[str, ...] = MODALITIES, precision: str = "auto",
-          shift: int = 0, target: str = "best", input_norm: bool = False, sim: dict | None = None, workers: int = 2,
-          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          batch: int = 32, lr: float = 1e-3, schedule: str = "cosine", streams: tuple[str, ...] = MODALITIES,
+          precision: str = "auto", shift: int = 0, target: str = "best", input_norm: bool = False,
+          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -264,6 +289,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if schedule not in SCHEDULES or not lr > 0:
+        raise ValueError(f"need lr > 0 and schedule in {SCHEDULES}, got {lr}, {schedule!r}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -281,17 +308,20 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
-                               advance=b.advance)
+                               schedule=schedule, advance=b.advance)
             probs[m] = predict(net, test, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
     constants = {a: scores(np.full(len(test.best), a), test.acceptable)["accuracy"] for a in range(N_ACTIONS)}
     report.update({
         "best_constant_accuracy": max(constants.values()),
-        "per_stream": {m: scores(probs[m].argmax(1), test.acceptable) for m in streams},
+        "chosen": chosen_counts(fused),
+        "per_stream": {m: {**scores(probs[m].argmax(1), test.acceptable), "chosen": chosen_counts(probs[m].argmax(1))}
+                       for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "shift_px": shift, "target": target, "input_norm": bool(input_norm),
+        "precision": precision, "lr": lr, "schedule": schedule, "shift_px": shift, "target": target,
+        "input_norm": bool(input_norm),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
