@@ -8,6 +8,11 @@ action is chosen from step 8), Adam, the centre crop the agent acts on. The stre
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
 best constant action on the same steps. Nothing here touches a campaign.
 
+Adam's learning rate (`--lr`, default 1e-3) decays to 0 along half a cosine over each stream's updates (`--schedule
+cosine`; `constant` holds it). Chosen on a validation split (README, "The simulated world"): at the old constant
+3e-4 the streams still underfit their training steps after 450 updates (depth 0.735 on them, 0.695 held out), and
+at a constant 1e-3 the held-out accuracy swung by 0.05 between the last checkpoints; decayed, the last updates settle.
+
 `target` (`--target`, default "best", the issue's definition) chooses what the streams are trained to
 predict. "acceptable" (a measured deviation of the probe, not of any campaign) trains on the whole
 acceptable set instead: the loss is -log P(the choice is acceptable) = -log sum_{a in A(s)} softmax(q)_a
