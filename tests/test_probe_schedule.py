@@ -1,4 +1,4 @@
-"""`env probe --lr / --schedule`: Adam's learning rate decayed along half a cosine over a stream's updates (issue 10)."""
+"""`env probe --lr / --schedule / --warmup`: Adam's learning rate over a stream's updates (issue 10)."""
 
 from __future__ import annotations
 
@@ -23,6 +23,18 @@ def test_the_cosine_schedule_by_hand():
     assert all(learning_rate(k, 450, 2e-3, "constant") == 2e-3 for k in (0, 225, 449))
     with pytest.raises(ValueError, match="schedule"):
         learning_rate(0, 10, 1e-3, "linear")
+
+
+def test_the_warm_up_ramps_linearly_then_leaves_the_schedule_alone():
+    assert learning_rate(0, 450, 1e-3, "constant", warmup=50) == pytest.approx(1e-3 / 50)
+    assert learning_rate(24, 450, 1e-3, "constant", warmup=50) == pytest.approx(5e-4)
+    assert learning_rate(49, 450, 1e-3, "constant", warmup=50) == pytest.approx(1e-3)
+    assert learning_rate(300, 450, 1e-3, "constant", warmup=50) == pytest.approx(1e-3)
+    # under the cosine: the ramp times the cosine's value at that update
+    cosine_at_9 = (1 + math.cos(math.pi * 9 / 450)) / 2
+    assert learning_rate(9, 450, 1e-3, warmup=50) == pytest.approx(1e-3 * 10 / 50 * cosine_at_9)
+    assert learning_rate(225, 450, 1e-3, warmup=50) == pytest.approx(5e-4)
+    assert learning_rate(3, 450, 1e-3, warmup=0) == learning_rate(3, 450, 1e-3)
 
 
 def test_train_stream_takes_its_second_step_at_half_the_rate_under_a_two_update_cosine():
@@ -50,6 +62,7 @@ def test_train_stream_takes_its_second_step_at_half_the_rate_under_a_two_update_
 @pytest.mark.parametrize("args, message", [
     (["--schedule", "linear"], "error: --schedule must be one of cosine, constant (got 'linear')"),
     (["--lr", "0"], "error: --lr must be in (0, 1] (got 0.0)"),
+    (["--warmup", "-1"], "error: --warmup must be >= 0 updates (got -1)"),
 ])
 def test_probe_refuses_a_bad_schedule_or_rate_in_one_line(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", *args], cwd=tmp_path,

@@ -170,10 +170,12 @@ def probe(
     epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
-    lr: float = typer.Option(1e-3, "--lr", metavar="LR", help="Adam's learning rate at the first update."),
-    schedule: str = typer.Option("cosine", "--schedule", metavar="cosine|constant",
+    lr: float = typer.Option(3e-4, "--lr", metavar="LR", help="Adam's learning rate at the first update."),
+    schedule: str = typer.Option("constant", "--schedule", metavar="cosine|constant",
                                  help="The learning rate over the updates: decayed to 0 along half a cosine, or "
                                       "held at --lr."),
+    warmup: int = typer.Option(0, "--warmup", metavar="N",
+                               help="Ramp the learning rate up linearly over the first N updates (0: none)."),
     shift: int = typer.Option(0, "--shift", metavar="PX",
                               help="Move each training sample by a random offset of up to PX pixels (0-40; edges "
                                    "replicated), the shift the campaign's random crops give. 0: centre crops only."),
@@ -208,13 +210,16 @@ def probe(
         raise UserError(f"--schedule must be one of {', '.join(SCHEDULES)} (got {schedule!r})")
     if not 0 < lr <= 1:
         raise UserError(f"--lr must be in (0, 1] (got {lr})")
+    if warmup < 0:
+        raise UserError(f"--warmup must be >= 0 updates (got {warmup})")
     if steps < 32 or test_steps < 1 or epochs < 1:
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
     cfg = simulated_config(config, overrides)
-    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, shift=shift,
-                       target=target, input_norm=input_norm, sim=cfg.env.sim, progress=RichProgress(quiet or as_json))
+    report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, warmup=warmup,
+                       shift=shift, target=target, input_norm=input_norm, sim=cfg.env.sim,
+                       progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
     elif as_json:
@@ -230,7 +235,7 @@ def probe(
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
                    f"{report['updates_per_stream']} updates per stream ({report['precision']}, Adam {report['lr']:g} "
-                   f"{report['schedule']}, trained on the "
+                   f"{report['schedule']}, warm-up {report['warmup']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}), "
                    f"{report['seconds']:.0f} s\n"

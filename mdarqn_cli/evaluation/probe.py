@@ -8,10 +8,11 @@ action is chosen from step 8), Adam, the centre crop the agent acts on. The stre
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
 best constant action on the same steps. Nothing here touches a campaign.
 
-Adam's learning rate (`--lr`, default 1e-3) decays to 0 along half a cosine over each stream's updates (`--schedule
-cosine`; `constant` holds it). Chosen on a validation split (README, "The simulated world"): at the old constant
-3e-4 the streams still underfit their training steps after 450 updates (depth 0.735 on them, 0.695 held out), and
-at a constant 1e-3 the held-out accuracy swung by 0.05 between the last checkpoints; decayed, the last updates settle.
+Adam's learning rate is `--lr` (default 3e-4) throughout (`--schedule constant`, the default), or decays to 0 along
+half a cosine (`cosine`), after a linear ramp over the first `--warmup` updates (default 0). Measured on a validation
+split and on two seeds of held-out worlds (README, "The simulated world"), 1e-3 decayed gains on one seed (0.748
+against 0.703), leaves both streams blind on the other (0.550 against 0.698) and, with a 50-update ramp, scores as
+the default does (0.703 and 0.715): the default stays.
 
 `target` (`--target`, default "best", the issue's definition) chooses what the streams are trained to
 predict. "acceptable" (a measured deviation of the probe, not of any campaign) trains on the whole
@@ -174,15 +175,19 @@ TARGETS = ("best", "acceptable")
 SCHEDULES = ("cosine", "constant")
 
 
-def learning_rate(k: int, total: int, lr: float, schedule: str = "cosine") -> float:
+def learning_rate(k: int, total: int, lr: float, schedule: str = "cosine", warmup: int = 0) -> float:
     """The learning rate of update k (0-based) of `total`: `lr` throughout ("constant"), or decayed from `lr`
     towards 0 along half a cosine, lr * (1 + cos(pi k / total)) / 2 ("cosine"): lr at the first update, lr / 2
-    half-way, near 0 at the last, so the network the probe scores is not one wherever the last steps left it."""
+    half-way, near 0 at the last, so the network the probe scores is not one wherever the last steps left it.
+    With `warmup` W > 0 either is multiplied by min(1, (k + 1) / W): the first W updates ramp up linearly. Adam's
+    first steps move every weight by about the learning rate whatever its gradient; at 1e-3 from the start, one
+    initialisation's Q stopped varying across states within 40 updates (README, "The simulated world")."""
     if schedule not in SCHEDULES:
         raise ValueError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
+    ramp = min(1.0, (k + 1) / warmup) if warmup > 0 else 1.0
     if schedule == "constant":
-        return float(lr)
-    return float(lr) * 0.5 * (1.0 + math.cos(math.pi * k / max(int(total), 1)))
+        return float(lr) * ramp
+    return float(lr) * ramp * 0.5 * (1.0 + math.cos(math.pi * k / max(int(total), 1)))
 
 
 def acceptable_mask(acceptable: list[list[int]]) -> np.ndarray:
@@ -203,7 +208,7 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
-                 schedule: str = "constant", advance: Callable[[int], None] | None = None) -> Any:
+                 schedule: str = "constant", warmup: int = 0, advance: Callable[[int], None] | None = None) -> Any:
     """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
@@ -237,7 +242,7 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
             opt.zero_grad(set_to_none=True)
             loss.backward()
             for group in opt.param_groups:
-                group["lr"] = learning_rate(k, total, lr, schedule)
+                group["lr"] = learning_rate(k, total, lr, schedule, warmup)
             opt.step()
             k += 1
             if advance:
@@ -283,7 +288,8 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
-          batch: int = 32, lr: float = 1e-3, schedule: str = "cosine", streams: tuple[str, ...] = MODALITIES,
+          batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
+          streams: tuple[str, ...] = MODALITIES,
           precision: str = "auto", shift: int = 0, target: str = "best", input_norm: bool = False,
           sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
@@ -294,8 +300,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
-    if schedule not in SCHEDULES or not lr > 0:
-        raise ValueError(f"need lr > 0 and schedule in {SCHEDULES}, got {lr}, {schedule!r}")
+    if schedule not in SCHEDULES or not lr > 0 or warmup < 0:
+        raise ValueError(f"need lr > 0, warmup >= 0 and schedule in {SCHEDULES}, got {lr}, {warmup}, {schedule!r}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -313,7 +319,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
-                               schedule=schedule, advance=b.advance)
+                               schedule=schedule, warmup=warmup, advance=b.advance)
             probs[m] = predict(net, test, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
@@ -325,7 +331,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
                        for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "lr": lr, "schedule": schedule, "shift_px": shift, "target": target,
+        "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup,
+        "shift_px": shift, "target": target,
         "input_norm": bool(input_norm),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
