@@ -289,9 +289,9 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
-          streams: tuple[str, ...] = MODALITIES,
-          precision: str = "auto", shift: int = 0, target: str = "best", input_norm: bool = False,
-          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0, target: str = "best",
+          input_norm: bool = False, sim: dict | None = None, workers: int = 2,
+          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -331,9 +331,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
                        for m in streams},
         "per_rule": per_rule(fused, test),
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
-        "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup,
-        "shift_px": shift, "target": target,
-        "input_norm": bool(input_norm),
+        "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
+        "target": target, "input_norm": bool(input_norm),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
