@@ -170,7 +170,8 @@ def probe(
     epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
-    lr: float = typer.Option(3e-4, "--lr", metavar="LR", help="Adam's learning rate at the first update."),
+    lr: float = typer.Option(3e-4, "--lr", metavar="LR",
+                             help="Adam's learning rate: where a cosine starts its decay, after any --warmup."),
     schedule: str = typer.Option("constant", "--schedule", metavar="cosine|constant",
                                  help="The learning rate over the updates: decayed to 0 along half a cosine, or "
                                       "held at --lr."),
