@@ -38,6 +38,8 @@ def test_env_probe_set_probes_a_variant_and_says_so_and_refuses_bad_keys(tmp_pat
     assert line["world"] == {"dressed_alike": True} and 0.0 <= line["accuracy"] <= 1.0
     text = mdarqn(*small)  # the table form names the world it probed
     assert text.stdout.rstrip().splitlines()[-1] == "world: the built-in world"
+    (fit,) = [x for x in text.stdout.splitlines() if x.startswith("on ") and "of its own training steps" in x]
+    assert fit.startswith("on 50 of its own training steps: accuracy ")  # 32 asked, 2 scenes of 25 gathered
     for bad in (["--set", "env.sim.no_such_key=1"], ["--set", "env.sim.dressed_alike=maybe"],
                 ["--config", str(tmp_path / "missing.yaml")]):
         b = mdarqn(*small, *bad, check=False)

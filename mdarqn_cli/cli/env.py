@@ -228,12 +228,15 @@ def probe(
     else:
         per = "  ".join(f"{m}: {_v(x['accuracy'])} (W/L/H/S {'/'.join(map(str, x['chosen']))})"
                         for m, x in report["per_stream"].items())
+        fit = report["train_fit"]
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
                           for r, x in report["per_rule"].items())
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
                    f"best constant {_v(report['best_constant_accuracy'])}  "
                    f"chosen W/L/H/S {'/'.join(map(str, report['chosen']))}\n"
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
+                   f"on {fit['steps']} of its own training steps: accuracy {_v(fit['accuracy'])}  TPR "
+                   f"{_v(fit['tpr'])}  FPR {_v(fit['fpr'])} ({fit['verdict']})\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
                    f"{report['updates_per_stream']} updates per stream ({report['precision']}, Adam {report['lr']:g} "
                    f"{report['schedule']}, warm-up {report['warmup']}, trained on the "

@@ -32,6 +32,12 @@ pixels, as the campaign's random crops do (paper V-E), without their mirror. Mea
 `input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
 variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
 
+**How well each stream fits its own training steps** (`train_fit`): the same scores on `FIT_STEPS` training steps
+drawn with the probe's seed, beside the held-out ones, and a verdict (`fit_verdict`). A network below the target
+accuracy on the very steps it learnt from underfits: more worlds will not lift it, more updates or another learner
+might. One far better on them than on held-out worlds overfits: more worlds would help. Measured on a validation
+split (README, "The simulated world"): the depth stream at 900 updates on 4,800 steps fits 0.858 of them.
+
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
 """
@@ -57,6 +63,12 @@ from mdarqn_cli.evaluation.metrics import table1_metrics
 
 #: Training worlds come from here; the test's from calibration's held-out seeds.
 TRAIN_BASE = 700_000
+#: The probe's targets (issue 10): accuracy, handshake TPR, FPR on held-out steps.
+TARGET_ACCURACY, TARGET_TPR, TARGET_FPR = 0.85, 0.8, 0.05
+#: How many training steps `train_fit` scores (all of them when fewer), and the gap in accuracy between training
+#: and held-out steps from which `fit_verdict` calls a stream overfitted.
+FIT_STEPS = 600
+OVERFIT_GAP = 0.1
 
 
 @dataclass(frozen=True)
@@ -137,6 +149,39 @@ def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: di
         rule = np.concatenate([z["rule"] for z in loaded])
     return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc],
                      action=action, success=success, rule=rule)
+
+
+def take(data: ProbeData, idx: np.ndarray) -> ProbeData:
+    """The steps `idx` of `data` (frames, labels and whatever else it holds)."""
+
+    def pick(x: np.ndarray | None) -> np.ndarray | None:
+        return None if x is None else x[idx]
+
+    return ProbeData(frames={m: f[idx] for m, f in data.frames.items()}, best=data.best[idx],
+                     acceptable=[data.acceptable[i] for i in idx], action=pick(data.action),
+                     success=pick(data.success), rule=pick(data.rule))
+
+
+def fit_subset(n: int, seed: int, steps: int = FIT_STEPS) -> np.ndarray:
+    """Sorted indices of `steps` of n training steps (all n when fewer), drawn with the probe's seed: the steps
+    `train_fit` scores."""
+    if n <= steps:
+        return np.arange(n)
+    return np.sort(np.random.default_rng([seed, 2]).choice(n, steps, replace=False))
+
+
+def fit_verdict(train: float | None, held_out: float | None, target: float = TARGET_ACCURACY,
+                gap: float = OVERFIT_GAP) -> str:
+    """A stream's fit in words: below `target` on its own training steps it underfits (more worlds will not help);
+    `gap` or more above its held-out accuracy there it overfits (more worlds would); else neither."""
+    if train is None or held_out is None:
+        return "not measured"
+    words = []
+    if train < target:
+        words.append(f"underfits: {train:.3f} on its own training steps, below the target {target:g}")
+    if round(train - held_out, 9) >= gap:  # accuracies are shares of steps: a gap of exactly 0.1 counts
+        words.append(f"overfits: {train:.3f} on training steps against {held_out:.3f} held out")
+    return "; ".join(words) or f"neither: {train:.3f} on training steps, {held_out:.3f} held out"
 
 
 def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
@@ -314,15 +359,19 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
                        workers=workers, advance=b.advance)
         test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance)
     updates = epochs * (len(train.best) // batch)
+    fit = take(train, fit_subset(len(train.best), seed))
     probs: dict[str, np.ndarray] = {}
+    fit_probs: dict[str, np.ndarray] = {}
     with bar("probe: train", total=updates * len(streams)) as b:
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
                                schedule=schedule, warmup=warmup, advance=b.advance)
             probs[m] = predict(net, test, m, precision)
+            fit_probs[m] = predict(net, fit, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
+    fit_scores = scores(np.mean([fit_probs[m] for m in streams], axis=0).argmax(1), fit.acceptable)
     constants = {a: scores(np.full(len(test.best), a), test.acceptable)["accuracy"] for a in range(N_ACTIONS)}
     report.update({
         "best_constant_accuracy": max(constants.values()),
@@ -330,6 +379,9 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_stream": {m: {**scores(probs[m].argmax(1), test.acceptable), "chosen": chosen_counts(probs[m].argmax(1))}
                        for m in streams},
         "per_rule": per_rule(fused, test),
+        "train_fit": {**fit_scores, "steps": len(fit.best),
+                      "verdict": fit_verdict(fit_scores["accuracy"], report["accuracy"]),
+                      "per_stream": {m: scores(fit_probs[m].argmax(1), fit.acceptable) for m in streams}},
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
         "target": target, "input_norm": bool(input_norm),
