@@ -76,6 +76,7 @@ def test_env_calibrate_and_probe_quiet_print_json_lines(tmp_path):
     fit = probe["train_fit"]  # fewer training steps than FIT_STEPS: all of them are scored
     assert fit["steps"] == probe["train_steps"] and set(fit["per_stream"]) == {"gray", "depth"}
     assert 0.0 <= fit["accuracy"] <= 1.0 and fit["verdict"]
+    assert sum(x["steps"] for x in fit["per_rule"].values()) == fit["steps"]
 
 
 def test_status_tables_fit_80_columns(swept):

@@ -230,6 +230,7 @@ def probe(
                         for m, x in report["per_stream"].items())
         fit = report["train_fit"]
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
+                          f"  on training steps {_v(fit['per_rule'][r]['accuracy'])} ({fit['per_rule'][r]['steps']})"
                           for r, x in report["per_rule"].items())
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
                    f"best constant {_v(report['best_constant_accuracy'])}  "

@@ -33,7 +33,8 @@ pixels, as the campaign's random crops do (paper V-E), without their mirror. Mea
 variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
 
 **How well each stream fits its own training steps** (`train_fit`): the same scores on `FIT_STEPS` training steps
-drawn with the probe's seed, beside the held-out ones, and a verdict (`fit_verdict`). A network below the target
+drawn with the probe's seed, beside the held-out ones, per stream and per rule (a cue not fitted even on the steps
+it was learnt from), and a verdict (`fit_verdict`). A network below the target
 accuracy on the very steps it learnt from underfits: more worlds will not lift it, more updates or another learner
 might. One far better on them than on held-out worlds overfits: more worlds would help. Measured on a validation
 split (README, "The simulated world"): the depth stream at 900 updates on 4,800 steps fits 0.858 of them.
@@ -371,7 +372,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
             fit_probs[m] = predict(net, fit, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
-    fit_scores = scores(np.mean([fit_probs[m] for m in streams], axis=0).argmax(1), fit.acceptable)
+    fit_fused = np.mean([fit_probs[m] for m in streams], axis=0).argmax(1)
+    fit_scores = scores(fit_fused, fit.acceptable)
     constants = {a: scores(np.full(len(test.best), a), test.acceptable)["accuracy"] for a in range(N_ACTIONS)}
     report.update({
         "best_constant_accuracy": max(constants.values()),
@@ -381,7 +383,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_rule": per_rule(fused, test),
         "train_fit": {**fit_scores, "steps": len(fit.best),
                       "verdict": fit_verdict(fit_scores["accuracy"], report["accuracy"]),
-                      "per_stream": {m: scores(fit_probs[m].argmax(1), fit.acceptable) for m in streams}},
+                      "per_stream": {m: scores(fit_probs[m].argmax(1), fit.acceptable) for m in streams},
+                      "per_rule": per_rule(fit_fused, fit)},
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
         "target": target, "input_norm": bool(input_norm),
