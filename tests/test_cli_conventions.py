@@ -77,6 +77,7 @@ def test_env_calibrate_and_probe_quiet_print_json_lines(tmp_path):
     assert fit["steps"] == probe["train_steps"] and set(fit["per_stream"]) == {"gray", "depth"}
     assert 0.0 <= fit["accuracy"] <= 1.0 and fit["verdict"]
     assert sum(x["steps"] for x in fit["per_rule"].values()) == fit["steps"]
+    assert probe["targets"]["met"] == (not probe["targets"]["missed"])
 
 
 def test_status_tables_fit_80_columns(swept):

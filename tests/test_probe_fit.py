@@ -33,3 +33,15 @@ def test_take_keeps_each_step_s_frames_and_labels_together():
     assert sub.frames["depth"][:, 0, 0, 0].tolist() == [1, 3]
     assert sub.best.tolist() == [1, 3] and sub.acceptable == [[1, 2], [3]] and sub.rule.tolist() == [4, 1]
     assert sub.action is None and sub.success is None
+
+
+def test_targets_names_each_missed_target_by_the_issue_s_thresholds():
+    from mdarqn_cli.evaluation.probe import targets
+
+    assert targets(0.90, 0.85, 0.04, best_constant=0.60) == {"met": True, "missed": []}
+    assert targets(0.85, 0.80, 0.05, best_constant=0.60)["met"]  # each threshold itself is met
+    r = targets(0.703, 0.745, 0.073, best_constant=0.51)  # the probe's defaults, 2026-12-20
+    assert not r["met"] and r["missed"] == ["accuracy 0.703 < 0.85", "TPR 0.745 < 0.8", "FPR 0.073 > 0.05",
+                                            "+0.193 over the best constant action < +0.25"]
+    assert targets(0.90, 0.9, 0.01, best_constant=0.70)["missed"] == ["+0.200 over the best constant action < +0.25"]
+    assert targets(0.90, None, 0.01, best_constant=0.5)["missed"] == ["TPR n/a < 0.8"]  # no hand held out

@@ -40,6 +40,8 @@ def test_env_probe_set_probes_a_variant_and_says_so_and_refuses_bad_keys(tmp_pat
     assert text.stdout.rstrip().splitlines()[-1] == "world: the built-in world"
     (fit,) = [x for x in text.stdout.splitlines() if x.startswith("on ") and "of its own training steps" in x]
     assert fit.startswith("on 50 of its own training steps: accuracy ")  # 32 asked, 2 scenes of 25 gathered
+    (goal,) = [x for x in text.stdout.splitlines() if x.startswith("targets (0.85 / 0.8 / 0.05, +0.25 over")]
+    assert goal.endswith(": met") or ": missed: " in goal
     rules = [x for x in text.stdout.splitlines() if x.startswith("  ") and " steps  accuracy " in x]
     assert len(rules) == 6 and all(" on training steps " in x for x in rules)
     n_fit = sum(int(x.rsplit("(", 1)[1].rstrip(")")) for x in rules)

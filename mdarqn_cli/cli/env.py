@@ -235,6 +235,8 @@ def probe(
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
                    f"best constant {_v(report['best_constant_accuracy'])}  "
                    f"chosen W/L/H/S {'/'.join(map(str, report['chosen']))}\n"
+                   f"targets (0.85 / 0.8 / 0.05, +0.25 over the constant): "
+                   f"{'met' if report['targets']['met'] else 'missed: ' + '; '.join(report['targets']['missed'])}\n"
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"on {fit['steps']} of its own training steps: accuracy {_v(fit['accuracy'])}  TPR "
                    f"{_v(fit['tpr'])}  FPR {_v(fit['fpr'])} ({fit['verdict']})\n"

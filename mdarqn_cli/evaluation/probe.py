@@ -6,7 +6,8 @@ under the same behaviour on held-out seeds for the test. Each MDARQN stream (gre
 supervised on the oracle's best action: cross-entropy with step 8's Q head as the logits (paper IV: the
 action is chosen from step 8), Adam, the centre crop the agent acts on. The streams' softmax outputs are
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
-best constant action on the same steps. Nothing here touches a campaign.
+best constant action on the same steps, and which of issue 10's targets they meet (`targets`: accuracy >= 0.85,
+TPR >= 0.8, FPR <= 0.05, 0.25 above that constant). Nothing here touches a campaign.
 
 Adam's learning rate is `--lr` (default 3e-4) throughout (`--schedule constant`, the default), or decays to 0 along
 half a cosine (`cosine`), after a linear ramp over the first `--warmup` updates (default 0). Measured on a validation
@@ -64,8 +65,9 @@ from mdarqn_cli.evaluation.metrics import table1_metrics
 
 #: Training worlds come from here; the test's from calibration's held-out seeds.
 TRAIN_BASE = 700_000
-#: The probe's targets (issue 10): accuracy, handshake TPR, FPR on held-out steps.
-TARGET_ACCURACY, TARGET_TPR, TARGET_FPR = 0.85, 0.8, 0.05
+#: The probe's targets (issue 10): accuracy, handshake TPR, FPR on held-out steps, and the margin over the best
+#: constant action there.
+TARGET_ACCURACY, TARGET_TPR, TARGET_FPR, TARGET_ABOVE_CONSTANT = 0.85, 0.8, 0.05, 0.25
 #: How many training steps `train_fit` scores (all of them when fewer), and the gap in accuracy between training
 #: and held-out steps from which `fit_verdict` calls a stream overfitted.
 FIT_STEPS = 600
@@ -183,6 +185,26 @@ def fit_verdict(train: float | None, held_out: float | None, target: float = TAR
     if round(train - held_out, 9) >= gap:  # accuracies are shares of steps: a gap of exactly 0.1 counts
         words.append(f"overfits: {train:.3f} on training steps against {held_out:.3f} held out")
     return "; ".join(words) or f"neither: {train:.3f} on training steps, {held_out:.3f} held out"
+
+
+def targets(accuracy: float | None, tpr: float | None, fpr: float | None, best_constant: float) -> dict[str, Any]:
+    """The held-out figures against the probe's targets: {"met": all of them, "missed": each one missed, in words}.
+    An undefined figure (no step of its class) misses its target."""
+    missed = []
+    if accuracy is None or accuracy < TARGET_ACCURACY:
+        missed.append(f"accuracy {_fmt(accuracy)} < {TARGET_ACCURACY:g}")
+    if tpr is None or tpr < TARGET_TPR:
+        missed.append(f"TPR {_fmt(tpr)} < {TARGET_TPR:g}")
+    if fpr is None or fpr > TARGET_FPR:
+        missed.append(f"FPR {_fmt(fpr)} > {TARGET_FPR:g}")
+    if accuracy is None or round(accuracy - best_constant, 9) < TARGET_ABOVE_CONSTANT:
+        missed.append(f"{_fmt(None if accuracy is None else accuracy - best_constant, sign=True)} over the best "
+                      f"constant action < +{TARGET_ABOVE_CONSTANT:g}")
+    return {"met": not missed, "missed": missed}
+
+
+def _fmt(x: float | None, sign: bool = False) -> str:
+    return "n/a" if x is None else (f"{x:+.3f}" if sign else f"{x:.3f}")
 
 
 def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
@@ -381,6 +403,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "per_stream": {m: {**scores(probs[m].argmax(1), test.acceptable), "chosen": chosen_counts(probs[m].argmax(1))}
                        for m in streams},
         "per_rule": per_rule(fused, test),
+        "targets": targets(report["accuracy"], report["tpr"], report["fpr"], max(constants.values())),
         "train_fit": {**fit_scores, "steps": len(fit.best),
                       "verdict": fit_verdict(fit_scores["accuracy"], report["accuracy"]),
                       "per_stream": {m: scores(fit_probs[m].argmax(1), fit.acceptable) for m in streams},
