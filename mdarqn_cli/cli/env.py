@@ -199,8 +199,10 @@ def probe(
     """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
     on the oracle's best action (with --target acceptable, on any acceptable one) and scores them on held-out
     seeds beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >=
-    0.85, TPR >= 0.8, FPR <= 0.05). With --config or --set, of that world variant (the report's "world" names
-    what differs from the built-in world)."""
+    0.85, TPR >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). It also scores
+    each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far above
+    its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
+    report's "world" names what differs from the built-in world)."""
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import SCHEDULES, TARGETS
     from mdarqn_cli.evaluation.probe import probe as run_probe
