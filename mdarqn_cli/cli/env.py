@@ -204,7 +204,14 @@ def probe(
     its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
     report's "world" names what differs from the built-in world)."""
     from mdarqn_cli.errors import UserError
-    from mdarqn_cli.evaluation.probe import SCHEDULES, TARGETS
+    from mdarqn_cli.evaluation.probe import (
+        SCHEDULES,
+        TARGET_ABOVE_CONSTANT,
+        TARGET_ACCURACY,
+        TARGET_FPR,
+        TARGET_TPR,
+        TARGETS,
+    )
     from mdarqn_cli.evaluation.probe import probe as run_probe
 
     if target not in TARGETS:
@@ -237,7 +244,8 @@ def probe(
         typer.echo(f"accuracy {_v(report['accuracy'])}  TPR {_v(report['tpr'])}  FPR {_v(report['fpr'])}  "
                    f"best constant {_v(report['best_constant_accuracy'])}  "
                    f"chosen W/L/H/S {'/'.join(map(str, report['chosen']))}\n"
-                   f"targets (0.85 / 0.8 / 0.05, +0.25 over the constant): "
+                   f"targets ({TARGET_ACCURACY:g} / {TARGET_TPR:g} / {TARGET_FPR:g}, +{TARGET_ABOVE_CONSTANT:g} over "
+                   f"the constant): "
                    f"{'met' if report['targets']['met'] else 'missed: ' + '; '.join(report['targets']['missed'])}\n"
                    f"per stream {per}\nper rule (the oracle's rule that decided the label):\n{rules}\n"
                    f"on {fit['steps']} of its own training steps: accuracy {_v(fit['accuracy'])}  TPR "
