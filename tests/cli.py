@@ -35,6 +35,42 @@ def hashes(run: Path) -> dict[str, str]:
             for p in sorted(run.rglob("*")) if p.is_file() and p.name not in NOT_DETERMINISTIC}
 
 
+def difference(run: Path, twin: Path) -> str:
+    """What differs between two campaigns `hashes` calls different, for an assertion's message: the files on one
+    side only, and per differing file the first differing line (text) or, for safetensors, each differing tensor
+    with how many of its elements differ and by how much at most (an exact-resume failure of one ulp in one
+    weight reads differently from one of a whole update)."""
+    import json
+
+    ha, hb = hashes(run), hashes(twin)
+    out = [f"only in {run}: {sorted(set(ha) - set(hb))}", f"only in {twin}: {sorted(set(hb) - set(ha))}"]
+    for name in sorted(k for k in set(ha) & set(hb) if ha[k] != hb[k]):
+        a, b = run / name, twin / name
+        if name.endswith(".safetensors"):
+            from safetensors.torch import load_file
+
+            ta, tb = load_file(str(a)), load_file(str(b))
+            rows = []
+            for k in sorted(set(ta) | set(tb)):
+                x, y = ta.get(k), tb.get(k)
+                if x is None or y is None or x.shape != y.shape or x.dtype != y.dtype:
+                    shapes = [None if t is None else tuple(t.shape) for t in (x, y)]
+                    rows.append(f"{k}: {shapes[0]} vs {shapes[1]}")
+                elif not x.equal(y):
+                    d = (x.double() - y.double()).abs()
+                    rows.append(f"{k}: {int((d > 0).sum())} of {d.numel()} elements, max |diff| {float(d.max()):.3g}")
+            out.append(f"{name}: {len(rows)} tensors differ: " + "; ".join(rows[:6]))
+        elif name.endswith((".json", ".jsonl", ".yaml", ".txt")):
+            la, lb = a.read_text().splitlines(), b.read_text().splitlines()
+            i = next((i for i, (x, y) in enumerate(zip(la, lb, strict=False)) if x != y), min(len(la), len(lb)))
+            out.append(f"{name}: line {i + 1} of {len(la)} / {len(lb)}: "
+                       f"{json.dumps(la[i][:300] if i < len(la) else None)} vs "
+                       f"{json.dumps(lb[i][:300] if i < len(lb) else None)}")
+        else:
+            out.append(f"{name}: {a.stat().st_size} vs {b.stat().st_size} bytes")
+    return "\n".join(out)
+
+
 def events(run: Path) -> list[dict]:
     """The run's journal, events.jsonl, as dicts."""
     import json

@@ -13,7 +13,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from cli import SMOKE, events, hashes, mdarqn
+from cli import SMOKE, difference, events, hashes, mdarqn
 
 ONE_DAY = ("--set", "days=1", "--set", "learn.checkpoint_every=2")
 NO_DAC = ("setpriv", "--bounding-set=-dac_override,-dac_read_search", "--")
@@ -63,7 +63,7 @@ def test_a_truncated_learn_checkpoint_is_discarded_and_the_day_relearned(twin, t
     (gone,) = of(evs, "checkpoint_discarded", "learn")
     assert gone["day"] == 1 and gone["file"] == "checkpoint.safetensors" and "unreadable" in gone["reason"]
     assert not of(evs, "checkpoint_resumed", "learn")
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
 
 
 @slow
@@ -79,7 +79,7 @@ def test_a_torn_collect_log_is_cut_back_to_its_last_whole_episode(twin, tmp_path
     evs = events(run)
     (gone,) = of(evs, "checkpoint_discarded", "collect")
     assert gone["kept_episodes"] < 2 and "whole steps" in gone["reason"]
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
 
 
 @slow
@@ -92,7 +92,7 @@ def test_an_unreadable_collect_checkpoint_leaves_the_log_to_decide(twin, tmp_pat
     assert "unreadable" in of(evs, "checkpoint_discarded", "collect")[0]["reason"]
     (used,) = of(evs, "checkpoint_resumed", "collect")
     assert used["progress"] == {"episodes": 2, "steps": 8}  # both flushed episodes were whole in the log
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
 
 
 @slow
@@ -117,7 +117,7 @@ def test_a_damaged_published_input_stops_the_stage_in_one_line_and_verify_names_
     assert "damaged: day_01/augment/plan.npz (day 1 augment): sha256 differs from DONE.json" in r.stdout
     assert f"  redo: mdarqn day run --day 1 --run {run} --force" in r.stdout
     mdarqn("day", "run", "--day", "1", "--run", str(run), "--force", "--yes", "--quiet")
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
     assert mdarqn("campaign", "verify", "--run", str(run)).returncode == 0
 
 
@@ -176,7 +176,7 @@ def test_a_full_disk_fails_in_one_line_and_resumes_to_the_twin(twin, tmp_path, s
         assert "damaged" not in v.stdout and "intact" in v.stdout
         subprocess.run(["mount", "-o", "remount,size=400M", str(mnt)], check=True)
         mdarqn("campaign", "resume", "--run", str(run), "--quiet")
-        assert hashes(run) == hashes(twin)
+        assert hashes(run) == hashes(twin), difference(run, twin)
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
 
@@ -197,4 +197,4 @@ def test_a_refused_write_fails_in_one_line_and_resumes_to_the_twin(twin, tmp_pat
     assert list(day.iterdir()) == []
     day.chmod(0o755)
     mdarqn("campaign", "resume", "--run", str(run), "--quiet")
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)

@@ -9,7 +9,7 @@ import signal
 from pathlib import Path
 
 import pytest
-from cli import SMOKE, events, hashes, mdarqn
+from cli import SMOKE, difference, events, hashes, mdarqn
 
 #: smoke with a checkpoint every 2 updates (of 4 per learn day), so that a kill after a checkpoint and a kill
 #: between checkpoints leave different things on disk
@@ -84,7 +84,7 @@ def test_kill_in_day3_learn_after_a_checkpoint(twin, tmp_path):
     assert "checkpoint.safetensors" in held and learn_checkpoint(run, 3) == (2, 2)
     new = resumed(run)
     assert [p["updates"] for p in resumed_from(new, "learn", 3)] == [2]
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
 
 
 def test_kill_in_day3_learn_between_checkpoints(twin, tmp_path):
@@ -95,7 +95,7 @@ def test_kill_in_day3_learn_between_checkpoints(twin, tmp_path):
     assert [p["updates"] for p in resumed_from(new, "learn", 3)] == [2]
     metrics = [json.loads(x) for x in (run / "day_03" / "learn" / "metrics.jsonl").read_text().splitlines()]
     assert [m["update"] for m in metrics] == [1, 2, 3, 4]
-    assert hashes(run) == hashes(twin)
+    assert hashes(run) == hashes(twin), difference(run, twin)
 
 
 def test_kill_during_collect(twin, tmp_path):
