@@ -73,6 +73,8 @@ def test_env_calibrate_and_probe_quiet_print_json_lines(tmp_path):
                                  "--target", "acceptable", "--input-norm", "--quiet", cwd=tmp_path))
     assert 0.0 <= probe["accuracy"] <= 1.0 and probe["train_steps"] >= 32 and probe["shift_px"] == 3
     assert probe["target"] == "acceptable" and probe["input_norm"] is True
+    assert probe["model"] == "mdarqn" and probe["attention"] is True
+    assert all(0.0 <= x["attention_entropy"] <= 3.8919 for x in probe["per_stream"].values())  # ln 49: uniform
     fit = probe["train_fit"]  # fewer training steps than FIT_STEPS: all of them are scored
     assert fit["steps"] == probe["train_steps"] and set(fit["per_stream"]) == {"gray", "depth"}
     assert 0.0 <= fit["accuracy"] <= 1.0 and fit["verdict"]

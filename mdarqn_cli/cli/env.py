@@ -187,6 +187,13 @@ def probe(
                                     help="Train the agent.input_norm variant: each grey frame standardised by "
                                          "its own mean and spread (a named deviation; default: the paper's [0, 1] "
                                          "input)."),
+    model: str = typer.Option("mdarqn", "--model", metavar="mdarqn|mdqn",
+                              help="Which stream to train: the paper's MDARQN (trunk, attention, LSTM), or its MDQN "
+                                   "baseline (the 8 frames as channels, then fully connected layers)."),
+    no_attention: bool = typer.Option(False, "--no-attention",
+                                      help="MDARQN without attention (the --no-attention ablation: each glimpse is "
+                                           "the mean of the 49 feature vectors). The report's attention entropy "
+                                           "(ln 49 = 3.89 is uniform) says how far a trained attention moved."),
     config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
                                       help="Probe the world of this campaign config (file or built-in name); "
                                            "default: the built-in world."),
@@ -205,6 +212,7 @@ def probe(
     report's "world" names what differs from the built-in world)."""
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import (
+        MODELS,
         SCHEDULES,
         TARGET_ABOVE_CONSTANT,
         TARGET_ACCURACY,
@@ -216,6 +224,10 @@ def probe(
 
     if target not in TARGETS:
         raise UserError(f"--target must be one of {', '.join(TARGETS)} (got {target!r})")
+    if model not in MODELS:
+        raise UserError(f"--model must be one of {', '.join(MODELS)} (got {model!r})")
+    if model == "mdqn" and no_attention:
+        raise UserError("--no-attention is for --model mdarqn: MDQN has no attention")
     if schedule not in SCHEDULES:
         raise UserError(f"--schedule must be one of {', '.join(SCHEDULES)} (got {schedule!r})")
     if not 0 < lr <= 1:
@@ -228,15 +240,19 @@ def probe(
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
     cfg = simulated_config(config, overrides)
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, warmup=warmup,
-                       shift=shift, target=target, input_norm=input_norm, sim=cfg.env.sim,
+                       shift=shift, target=target, input_norm=input_norm, model=model, attention=not no_attention,
+                       sim=cfg.env.sim,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
     elif as_json:
         typer.echo(json.dumps(report, indent=2))
     else:
-        per = "  ".join(f"{m}: {_v(x['accuracy'])} (W/L/H/S {'/'.join(map(str, x['chosen']))})"
+        per = "  ".join(f"{m}: {_v(x['accuracy'])} (W/L/H/S {'/'.join(map(str, x['chosen']))}"
+                        + (f", attention entropy {x['attention_entropy']:.3f} of ln 49 = 3.892"
+                           if x["attention_entropy"] is not None else "") + ")"
                         for m, x in report["per_stream"].items())
+        net = {"mdqn": "MDQN", "mdarqn": "MDARQN" if report["attention"] else "MDARQN without attention"}
         fit = report["train_fit"]
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
                           f"  on training steps {_v(fit['per_rule'][r]['accuracy'])} ({fit['per_rule'][r]['steps']})"
@@ -251,7 +267,8 @@ def probe(
                    f"on {fit['steps']} of its own training steps: accuracy {_v(fit['accuracy'])}  TPR "
                    f"{_v(fit['tpr'])}  FPR {_v(fit['fpr'])} ({fit['verdict']})\n"
                    f"{report['train_steps']} training / {report['test_steps']} held-out steps, "
-                   f"{report['updates_per_stream']} updates per stream ({report['precision']}, Adam {report['lr']:g} "
+                   f"{report['updates_per_stream']} updates per {net[report['model']]} stream "
+                   f"({report['precision']}, Adam {report['lr']:g} "
                    f"{report['schedule']}, warm-up {report['warmup']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}), "

@@ -237,6 +237,8 @@ def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
     return torch.stack([translate(x[i], int(dy), int(dx)) for i, (dy, dx) in enumerate(offsets)])
 
 
+#: Which stream `env probe --model` trains: the paper's MDARQN (with or without attention) or its MDQN baseline.
+MODELS = ("mdarqn", "mdqn")
 #: What `env probe --target` may train the streams on (the module docstring).
 TARGETS = ("best", "acceptable")
 #: How the learning rate moves over a stream's updates (`learning_rate`).
@@ -276,17 +278,19 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
-                 schedule: str = "constant", warmup: int = 0, advance: Callable[[int], None] | None = None) -> Any:
-    """One MDARQN stream trained on the oracle's labels with step 8's Q as logits: cross-entropy on the best
+                 schedule: str = "constant", warmup: int = 0, model: str = "mdarqn", attention: bool = True,
+                 advance: Callable[[int], None] | None = None) -> Any:
+    """One stream (`model` "mdarqn", with or without `attention`, or the paper's MDQN baseline) trained on the
+    oracle's labels with the last step's Q as logits (step 8 of MDARQN, MDQN's one): cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
     each frame (`networks.standardise_frames`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
     import torch
 
-    from mdarqn_cli.agent.networks import MDARQNStream, input_norm_for
+    from mdarqn_cli.agent.networks import input_norm_for, make_stream
 
     torch.manual_seed(seed)
-    net = MDARQNStream(input_norm=input_norm_for(modality, input_norm))
+    net = make_stream(model, attention=attention, input_norm=input_norm_for(modality, input_norm))
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
@@ -319,15 +323,29 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
 
 
 def predict(net: Any, data: ProbeData, modality: str, precision: str, batch: int = 50) -> np.ndarray:
-    """Softmax of step 8's Q [N, 4] for every step of `data`."""
+    """Softmax of the last step's Q [N, 4] for every step of `data`."""
+    return predict_with_attention(net, data, modality, precision, batch)[0]
+
+
+def predict_with_attention(net: Any, data: ProbeData, modality: str, precision: str,
+                           batch: int = 50) -> tuple[np.ndarray, np.ndarray | None]:
+    """`predict`, and each step's attention entropy [N] in nats (eq. 6's beta over the 49 locations, averaged
+    over the 8 time steps; ln 49 = 3.89 is uniform), None for a network without attention weights.
+
+    Near ln 49 the glimpse z_t is about the mean of the 49 feature vectors a_l, so the LSTM learns little of
+    where in the crop something is, or of how it moves across the 8 frames."""
     import torch
 
-    out = []
+    out, ent = [], []
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
         for start in range(0, len(data.best), batch):
             idx = np.arange(start, min(start + batch, len(data.best)))
-            out.append(torch.softmax(net(inputs(data.frames[modality], modality, idx)).q[:, -1].float(), -1))
-    return torch.cat(out).numpy()
+            res = net(inputs(data.frames[modality], modality, idx))
+            out.append(torch.softmax(res.q[:, -1].float(), -1))
+            if res.attention is not None and getattr(net, "attention", None) is not None:
+                beta = res.attention.float().flatten(2).clamp_min(1e-12)  # [B, T, 49]
+                ent.append(-(beta * beta.log()).sum(-1).mean(-1))
+    return torch.cat(out).numpy(), (torch.cat(ent).numpy() if ent else None)
 
 
 def scores(chosen: np.ndarray, acceptable: list[list[int]]) -> dict[str, float | None]:
@@ -358,8 +376,8 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
           streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0, target: str = "best",
-          input_norm: bool = False, sim: dict | None = None, workers: int = 2,
-          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          input_norm: bool = False, model: str = "mdarqn", attention: bool = True, sim: dict | None = None,
+          workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -370,6 +388,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     if schedule not in SCHEDULES or not lr > 0 or warmup < 0:
         raise ValueError(f"need lr > 0, warmup >= 0 and schedule in {SCHEDULES}, got {lr}, {warmup}, {schedule!r}")
+    if model not in MODELS or (model == "mdqn" and not attention):
+        raise ValueError(f"model must be one of {MODELS} (attention only for mdarqn), got {model!r}, {attention}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -385,12 +405,15 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     fit = take(train, fit_subset(len(train.best), seed))
     probs: dict[str, np.ndarray] = {}
     fit_probs: dict[str, np.ndarray] = {}
+    entropy: dict[str, float | None] = {}
     with bar("probe: train", total=updates * len(streams)) as b:
         for k, m in enumerate(streams):
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
-                               schedule=schedule, warmup=warmup, advance=b.advance)
-            probs[m] = predict(net, test, m, precision)
+                               schedule=schedule, warmup=warmup, model=model, attention=attention,
+                               advance=b.advance)
+            probs[m], ent = predict_with_attention(net, test, m, precision)
+            entropy[m] = None if ent is None else round(float(ent.mean()), 4)
             fit_probs[m] = predict(net, fit, m, precision)
     fused = np.mean([probs[m] for m in streams], axis=0).argmax(1)
     report: dict[str, Any] = scores(fused, test.acceptable)
@@ -400,8 +423,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
     report.update({
         "best_constant_accuracy": max(constants.values()),
         "chosen": chosen_counts(fused),
-        "per_stream": {m: {**scores(probs[m].argmax(1), test.acceptable), "chosen": chosen_counts(probs[m].argmax(1))}
-                       for m in streams},
+        "per_stream": {m: {**scores(probs[m].argmax(1), test.acceptable), "chosen": chosen_counts(probs[m].argmax(1)),
+                           "attention_entropy": entropy[m]} for m in streams},
         "per_rule": per_rule(fused, test),
         "targets": targets(report["accuracy"], report["tpr"], report["fpr"], max(constants.values())),
         "train_fit": {**fit_scores, "steps": len(fit.best),
@@ -410,7 +433,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
                       "per_rule": per_rule(fit_fused, fit)},
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
-        "target": target, "input_norm": bool(input_norm),
+        "target": target, "input_norm": bool(input_norm), "model": model,
+        "attention": bool(attention) and model == "mdarqn",
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
