@@ -64,6 +64,8 @@ def test_train_stream_builds_the_model_it_is_asked_for():
     mdqn = train_stream(data, "depth", model="mdqn", **kw)
     plain = train_stream(data, "depth", attention=False, **kw)
     full = train_stream(data, "depth", **kw)
+    normed = train_stream(data, "depth", feature_norm=True, **kw)
+    assert normed.feature_norm is not None and full.feature_norm is None
     assert isinstance(mdqn, MDQNStream)
     assert isinstance(plain, MDARQNStream) and plain.attention is None and full.attention is not None
     # the same seed and steps: without attention the rest of the network starts and moves as with it
@@ -72,15 +74,19 @@ def test_train_stream_builds_the_model_it_is_asked_for():
 
 
 def test_probe_refuses_mdqn_without_attention():
-    with pytest.raises(ValueError, match="attention only for mdarqn"):
+    with pytest.raises(ValueError, match="only for mdarqn"):
         probe(32, 1, model="mdqn", attention=False)
     with pytest.raises(ValueError, match="model"):
         probe(32, 1, model="darqn")
+    with pytest.raises(ValueError, match="feature_norm only for mdarqn"):
+        probe(32, 1, model="mdqn", feature_norm=True)
 
 
 @pytest.mark.parametrize("args, message", [
     (["--model", "dqn"], "error: --model must be one of mdarqn, mdqn (got 'dqn')"),
     (["--model", "mdqn", "--no-attention"], "error: --no-attention is for --model mdarqn: MDQN has no attention"),
+    (["--model", "mdqn", "--feature-norm"],
+     "error: --feature-norm is for --model mdarqn: MDQN has no feature vectors to normalise"),
 ])
 def test_cli_refuses_a_bad_model_in_one_line(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", *args], cwd=tmp_path,

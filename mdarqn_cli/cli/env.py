@@ -194,6 +194,10 @@ def probe(
                                       help="MDARQN without attention (the --no-attention ablation: each glimpse is "
                                            "the mean of the 49 feature vectors). The report's attention entropy "
                                            "(ln 49 = 3.89 is uniform) says how far a trained attention moved."),
+    feature_norm: bool = typer.Option(False, "--feature-norm",
+                                      help="Train the agent.feature_norm variant of MDARQN: every trunk feature "
+                                           "vector layer-normalised before the attention weighs it (a named "
+                                           "deviation)."),
     config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
                                       help="Probe the world of this campaign config (file or built-in name); "
                                            "default: the built-in world."),
@@ -228,6 +232,8 @@ def probe(
         raise UserError(f"--model must be one of {', '.join(MODELS)} (got {model!r})")
     if model == "mdqn" and no_attention:
         raise UserError("--no-attention is for --model mdarqn: MDQN has no attention")
+    if model == "mdqn" and feature_norm:
+        raise UserError("--feature-norm is for --model mdarqn: MDQN has no feature vectors to normalise")
     if schedule not in SCHEDULES:
         raise UserError(f"--schedule must be one of {', '.join(SCHEDULES)} (got {schedule!r})")
     if not 0 < lr <= 1:
@@ -241,7 +247,7 @@ def probe(
     cfg = simulated_config(config, overrides)
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, warmup=warmup,
                        shift=shift, target=target, input_norm=input_norm, model=model, attention=not no_attention,
-                       sim=cfg.env.sim,
+                       feature_norm=feature_norm, sim=cfg.env.sim,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
@@ -271,7 +277,8 @@ def probe(
                    f"({report['precision']}, Adam {report['lr']:g} "
                    f"{report['schedule']}, warm-up {report['warmup']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
-                   f"{', inputs standardised' if report['input_norm'] else ''}), "
+                   f"{', inputs standardised' if report['input_norm'] else ''}"
+                   f"{', trunk features normalised' if report['feature_norm'] else ''}), "
                    f"{report['seconds']:.0f} s\n"
                    f"world: {world_text(report['world'])}")
 

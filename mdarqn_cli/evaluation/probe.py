@@ -32,6 +32,8 @@ pixels, as the campaign's random crops do (paper V-E), without their mirror. Mea
 
 `input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
 variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
+`feature_norm` (`--feature-norm`, default off) trains the `agent.feature_norm` variant: every trunk feature vector
+a_l layer-normalised before eq. 6 weighs it.
 
 **How well each stream fits its own training steps** (`train_fit`): the same scores on `FIT_STEPS` training steps
 drawn with the probe's seed, beside the held-out ones, per stream and per rule (a cue not fitted even on the steps
@@ -39,6 +41,14 @@ it was learnt from), and a verdict (`fit_verdict`). A network below the target
 accuracy on the very steps it learnt from underfits: more worlds will not lift it, more updates or another learner
 might. One far better on them than on held-out worlds overfits: more worlds would help. Measured on a validation
 split (README, "The simulated world"): the depth stream at 900 updates on 4,800 steps fits 0.858 of them.
+
+`model` and `attention` (`--model mdqn`, `--no-attention`; default the paper's MDARQN with attention) train the
+paper's MDQN baseline (the 8 frames as input channels, then fully connected layers) or MDARQN without attention
+(each glimpse the mean of the 49 feature vectors, the `--no-attention` ablation) on the same steps. Each stream's
+report carries its attention's entropy on the held-out steps (`predict_with_attention`; ln 49 = 3.89 nats is
+uniform, None without attention weights): where it stays near ln 49, the trained stream still averages over the
+crop, and where in it a person stands, or which way they move over the 8 frames, reaches the LSTM only through
+what each location's features hold.
 
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
@@ -279,18 +289,20 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
                  schedule: str = "constant", warmup: int = 0, model: str = "mdarqn", attention: bool = True,
-                 advance: Callable[[int], None] | None = None) -> Any:
+                 feature_norm: bool = False, advance: Callable[[int], None] | None = None) -> Any:
     """One stream (`model` "mdarqn", with or without `attention`, or the paper's MDQN baseline) trained on the
     oracle's labels with the last step's Q as logits (step 8 of MDARQN, MDQN's one): cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
-    each frame (`networks.standardise_frames`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
+    each frame (`networks.standardise_frames`); `feature_norm`: MDARQN's trunk features layer-normalised
+    (`agent.feature_norm`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
     import torch
 
     from mdarqn_cli.agent.networks import input_norm_for, make_stream
 
     torch.manual_seed(seed)
-    net = make_stream(model, attention=attention, input_norm=input_norm_for(modality, input_norm))
+    net = make_stream(model, attention=attention, feature_norm=feature_norm,
+                      input_norm=input_norm_for(modality, input_norm))
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
@@ -376,8 +388,8 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
 def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
           batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
           streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0, target: str = "best",
-          input_norm: bool = False, model: str = "mdarqn", attention: bool = True, sim: dict | None = None,
-          workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          input_norm: bool = False, model: str = "mdarqn", attention: bool = True, feature_norm: bool = False,
+          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -388,8 +400,9 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     if schedule not in SCHEDULES or not lr > 0 or warmup < 0:
         raise ValueError(f"need lr > 0, warmup >= 0 and schedule in {SCHEDULES}, got {lr}, {warmup}, {schedule!r}")
-    if model not in MODELS or (model == "mdqn" and not attention):
-        raise ValueError(f"model must be one of {MODELS} (attention only for mdarqn), got {model!r}, {attention}")
+    if model not in MODELS or (model == "mdqn" and (not attention or feature_norm)):
+        raise ValueError(f"model must be one of {MODELS} (attention and feature_norm only for mdarqn), got "
+                         f"{model!r}, attention={attention}, feature_norm={feature_norm}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -411,7 +424,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
                                schedule=schedule, warmup=warmup, model=model, attention=attention,
-                               advance=b.advance)
+                               feature_norm=feature_norm, advance=b.advance)
             probs[m], ent = predict_with_attention(net, test, m, precision)
             entropy[m] = None if ent is None else round(float(ent.mean()), 4)
             fit_probs[m] = predict(net, fit, m, precision)
@@ -434,7 +447,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "train_steps": len(train.best), "test_steps": len(test.best), "updates_per_stream": updates,
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
         "target": target, "input_norm": bool(input_norm), "model": model,
-        "attention": bool(attention) and model == "mdarqn",
+        "attention": bool(attention) and model == "mdarqn", "feature_norm": bool(feature_norm),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
