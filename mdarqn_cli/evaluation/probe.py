@@ -48,7 +48,9 @@ paper's MDQN baseline (the 8 frames as input channels, then fully connected laye
 report carries its attention's entropy on the held-out steps (`predict_with_attention`; ln 49 = 3.89 nats is
 uniform, None without attention weights): where it stays near ln 49, the trained stream still averages over the
 crop, and where in it a person stands, or which way they move over the 8 frames, reaches the LSTM only through
-what each location's features hold.
+what each location's features hold. Measured on the default probe's depth stream (README, "The simulated
+world"): 2.5-3.1 nats after its 450 updates over three initialisations (2.2-2.4 with `feature_norm`), and
+attention fixed at uniform cost 0.017 accuracy on one: a near-uniform glimpse is not why the probe underfits.
 
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
