@@ -101,6 +101,19 @@ class SimConfig:
     #: passer-by among them does not come over on their own (issue 10 item 3: it makes waiting pay where only
     #: waiting is right; 8 was too short to show, 20-30 gave the same gains, README). 0: no put-off.
     put_off_steps: int = 20
+    #: Whether a misplaced look or wave (above) still raises the engagement of those it reaches and can draw them
+    #: in. True is the world before `env reward-probe` (README "Can the rewards teach the labels?"): there a wave at
+    #: a conversation draws its people over, so the rewards prefer waving where the label says wait.
+    misplaced_engages: bool = True
+    #: Probability that someone engaged with the robot or coming over to it (within `engage_range_m`, facing it,
+    #: no hand out yet) whom the robot faces and neither looks at nor waves at gives up and walks away at that
+    #: decision. 0 is the world before `env reward-probe`: greeting now and greeting a decision later then return
+    #: the same, so the rewards cannot teach "greet" (rule 3) to any learner.
+    ignored_leave_p: float = 0.0
+    #: Decisions for which, after a misplaced look or wave, the robot looks odd to newcomers: one who would have come
+    #: over walks by instead, and no passer-by comes over on their own. 0 is the world before `env reward-probe`:
+    #: with nobody to engage (rule 6) a gesture then costs nothing, and the rewards cannot teach "wait" there.
+    misplaced_deters_steps: int = 0
     #: A diagnostic variant, not the paper's world: everyone wears the same shades (`people.ALIKE_SHADES`), so an
     #: offered hand has the same grey contrast against its torso for everyone. The people are drawn as before
     #: (same behaviour, outcomes and labels); only what the grey camera shows changes (README "Why the grey
@@ -167,6 +180,10 @@ class SimConfig:
             raise UserError("sim: need 0 < hs_reach_max_m <= engage_range_m <= judge_range_m")
         if not isinstance(self.dressed_alike, bool):
             raise UserError(f"sim.dressed_alike: {self.dressed_alike!r} must be true or false")
+        if not isinstance(self.misplaced_deters_steps, int) or self.misplaced_deters_steps < 0:
+            raise UserError(f"sim.misplaced_deters_steps: {self.misplaced_deters_steps!r} must be a whole number >= 0")
+        if not 0 <= self.ignored_leave_p <= 1:
+            raise UserError(f"sim.ignored_leave_p: {self.ignored_leave_p} is outside [0, 1]")
         if not isinstance(self.put_off_steps, int) or self.put_off_steps < 0:
             raise UserError(f"sim.put_off_steps: {self.put_off_steps!r} must be a whole number >= 0")
         if not 0 <= self.offer_follow_rad <= math.pi:

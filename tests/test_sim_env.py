@@ -417,3 +417,93 @@ def _run_world(env: SocialInteractionEnv, seed: int, actions: list[int]) -> list
         _, r, _, _, info = env.step(a)
         out.append((r, info["oracle"], info["rewards"], [round(p.pos[0], 9) for p in env.crowd.people]))
     return out
+
+
+def _alone(cfg: SimConfig):
+    from mdarqn_cli.envs.sim.people import Crowd
+    from mdarqn_cli.envs.sim.scene import draw_layout
+
+    rng = np.random.default_rng(0)
+    crowd = Crowd(cfg)
+    crowd.reset(draw_layout("cafeteria", rng), rng)
+    for p in crowd.people:
+        p.active = False
+    return crowd, rng
+
+
+def test_a_misplaced_wave_engages_nobody_without_misplaced_engages():
+    """`sim.misplaced_engages` off (README "Can the rewards teach the labels?"): where the label is wait (a
+    conversation: {wait, look}), a wave at someone the robot faces puts them off as before and no longer raises their
+    engagement, so it cannot draw them over; with the key on (the world before) it raises it by wave_gain x
+    proximity. A welcome look there still engages."""
+    from mdarqn_cli.constants import LOOK, WAVE
+    from mdarqn_cli.envs.sim.people import GROUP
+
+    for engages in (True, False):
+        crowd, rng = _alone(SimConfig(misplaced_engages=engages))
+        talker = _person(crowd, 0, GROUP, (2.0, 0.0), math.pi, 0.1)  # faced, facing the robot: receptive
+        crowd.react(WAVE, 0.0, None, False, rng, acceptable=(WAIT, LOOK))
+        want = 0.1 + SimConfig().wave_gain * 0.8 if engages else 0.1  # proximity at 2 m: 0.8
+        assert talker.engagement == pytest.approx(want) and talker.put_off == SimConfig().put_off_steps
+        crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT, LOOK))
+        assert talker.engagement == pytest.approx(want + SimConfig().look_gain * 0.8)
+
+
+def test_someone_ignored_walks_away_with_ignored_leave_p():
+    """`sim.ignored_leave_p`: an engaged person within engage range, facing the robot, no hand out, whom the robot
+    faces and waits at, walks away with that probability; a look keeps them; someone with a hand out, or one the
+    robot does not face, is not affected. At 1 it is certain, at 0 (the world before) it never happens."""
+    from mdarqn_cli.constants import LOOK, WAVE
+    from mdarqn_cli.envs.sim.people import LEAVING
+
+    crowd, rng = _alone(SimConfig(ignored_leave_p=1.0))
+    near = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.3)
+    ready = _person(crowd, 1, ENGAGED, (1.0, -0.1), math.pi, 0.9)
+    ready.ready = True
+    aside = _person(crowd, 2, ENGAGED, (0.5, 2.0), math.atan2(-2.0, -0.5), 0.3)  # not faced
+    crowd.react(LOOK, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
+    assert near.behaviour != LEAVING  # greeted: they stay (and step in: engagement 0.3 + 0.22 x 0.8 > 0.45)
+    near.behaviour = ENGAGED
+    crowd.react(WAIT, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
+    assert near.behaviour == LEAVING and ready.behaviour == ENGAGED and aside.behaviour == ENGAGED
+    crowd, rng = _alone(SimConfig(ignored_leave_p=0.0))
+    near = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.3)
+    crowd.react(WAIT, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
+    assert near.behaviour == ENGAGED
+    # over many ignored people at 0.3, the share that leaves is 0.3 (binomial, n = 2,000: sd 0.010)
+    crowd, rng = _alone(SimConfig(ignored_leave_p=0.3))
+    left = 0
+    for _ in range(2000):
+        p = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.3)
+        crowd.react(WAIT, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
+        left += p.behaviour == LEAVING
+    assert abs(left / 2000 - 0.3) < 0.04
+
+
+def test_a_misplaced_gesture_deters_newcomers_for_misplaced_deters_steps():
+    """`sim.misplaced_deters_steps` N: after a look or a wave where only waiting is right, for N decisions every
+    newcomer who would have come over walks by instead; a welcome gesture deters nobody; after N decisions
+    newcomers come over again (arrival_mix all approaching, so every arrival is one)."""
+    from mdarqn_cli.constants import LOOK
+    from mdarqn_cli.envs.sim.people import APPROACHING, PASSING
+
+    crowd, rng = _alone(SimConfig(misplaced_deters_steps=3, arrival_rate=1.0, arrival_mix=(0.0, 1.0, 0.0, 0.0)))
+    crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT, LOOK))  # accepted: nobody deterred
+    assert crowd.deterred == 0
+    crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT,))
+    kinds = []
+    for _ in range(5):
+        before = {p.slot for p in crowd.active()}
+        crowd.end_step(rng)
+        new = [p for p in crowd.active() if p.slot not in before]
+        kinds.append(new[0].behaviour if new else None)
+        for p in new:
+            p.active = False  # keep room for the next arrival
+    assert kinds[:3] == [PASSING] * 3 and kinds[3:] == [APPROACHING] * 2
+
+
+def test_the_new_reaction_keys_are_validated():
+    for kwargs, name in (({"ignored_leave_p": 1.5}, "ignored_leave_p"), ({"misplaced_deters_steps": -1},
+                                                                           "misplaced_deters_steps")):
+        with pytest.raises(UserError, match=name):
+            SimConfig(**kwargs)

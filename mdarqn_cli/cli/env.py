@@ -353,6 +353,63 @@ def dqn_probe(
                            f"{_v(c['tpr']):>6}{_v(c['fpr']):>6}  {tail}")
 
 
+@app.command("reward-probe")
+def reward_probe(
+    config: str = typer.Option("paper-sim", "--config", "-c", metavar="CONFIG",
+                               help="Campaign config (file or built-in name) whose protocol to follow: days, steps "
+                                    "a day, epsilon, replay capacity, gamma, failure penalty, target copies."),
+    overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE",
+                                        help="Override a config key, e.g. --set reward.failure_penalty=0.5 or a "
+                                             "world variant --set env.sim.put_off_steps=8 (repeatable)."),
+    runs: int = typer.Option(3, "--runs", metavar="K",
+                             help="Campaigns on different training worlds; the figures are their mean, with the "
+                                  "range beside."),
+    detail: str = typer.Option("rule", "--detail", metavar="WHAT",
+                               help="What the learner perceives: 'rule' (which of the oracle's rules decides the "
+                                    "state) or 'cues' (that, with coarse cues of the person it is about)."),
+    seed: int = typer.Option(0, "--seed", metavar="SEED", help="Which held-out test and live worlds."),
+    test_steps: int | None = typer.Option(None, "--test-steps", metavar="N",
+                                          help="Test-walk decisions (default: the config's evaluate.test_steps)."),
+    workers: int = typer.Option(2, "--workers", "-w", metavar="N",
+                                help="Processes for the runs (the figures do not depend on it)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+    quiet: bool = QuietOption,
+) -> None:
+    """Can the world's rewards teach its labels? Runs the config's campaign protocol (collect, memory, one
+    Bellman backup per target copy, evaluate) with a learner that sees exactly what the volunteers' oracle
+    reads and fits its targets exactly (a table, no network), and prints each day's accuracy, TPR, FPR and
+    live handshake ratio beside the best constant action. Below the campaign's targets here, no network can
+    reach them: what is lost is lost to what the rewards say. A few minutes; no rendering."""
+    from mdarqn_cli.errors import UserError
+    from mdarqn_cli.evaluation.reward_probe import DETAILS
+    from mdarqn_cli.evaluation.reward_probe import reward_probe as run
+
+    if detail not in DETAILS:
+        raise UserError(f"--detail: expected one of {', '.join(DETAILS)}, got {detail!r}")
+    if runs < 1 or workers < 1 or (test_steps is not None and test_steps < 1):
+        raise UserError(f"need --runs, --workers and --test-steps >= 1 (got {runs}, {workers}, {test_steps})")
+    cfg = simulated_config(config, overrides)
+    t0 = time.monotonic()
+    report = {"config": config, **run(cfg, runs=runs, seed=seed, detail=detail, test_steps=test_steps,
+                                      workers=workers, progress=RichProgress(quiet or as_json))}
+    if as_json or quiet:
+        emit(report, True) if quiet else typer.echo(json.dumps(report, indent=2))
+        return
+    c = report["constant"]
+    typer.echo(f"{config}: a learner that sees what the oracle reads ({detail}), {runs} run(s), "
+               f"{report['backups_per_day']} backup(s) a day, penalty {report['failure_penalty']}, "
+               f"{report['test_steps']} held-out test steps")
+    typer.echo(f"constant actions: wait {_v(c['wait'])}, look {_v(c['look'])}, wave {_v(c['wave'])}, handshake "
+               f"{_v(c['handshake'])}; ceiling {_v(report['ceiling_accuracy'])}")
+    typer.echo(f"{'day':>4}{'acc':>7}{'range':>13}{'TPR':>7}{'FPR':>7}{'live':>7}   greedy W/L/V/S (run 1)")
+    for d in report["days"]:
+        rng = d["accuracy_range"]
+        typer.echo(f"{d['day']:>4}{_v(d['accuracy']):>7}{_v(rng[0]) + '-' + _v(rng[1]):>13}{_v(d['tpr']):>7}"
+                   f"{_v(d['fpr']):>7}{_v(d['live_ratio']) if d['live_ratio'] is not None else '-':>7}   "
+                   + "/".join(map(str, d["per_run"][0]["greedy_actions"])))
+    typer.echo(f"{time.monotonic() - t0:.0f} s")
+
+
 @app.command("speed")
 def speed(
     steps: int = typer.Option(200, "--steps", "-n", metavar="N", help="Decisions to time (8 rendered frames each)."),

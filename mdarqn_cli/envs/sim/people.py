@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
-from mdarqn_cli.constants import HANDSHAKE, LOOK, WAVE
+from mdarqn_cli.constants import HANDSHAKE, LOOK, WAIT, WAVE
 from mdarqn_cli.envs.sim.scene import HIDDEN_Z, PERSON_HEIGHT, Layout
 
 PASSING, APPROACHING, ENGAGED, LEAVING, PHOTO, GROUP = (
@@ -108,6 +108,9 @@ class Crowd:
         self.time = 0.0
         #: The robot's gaze (world yaw) as people last saw it (`react`); where a ready person steps (`offer_point`).
         self.robot_yaw = 0.0
+        #: Decisions left during which newcomers keep their distance after a misplaced look or wave
+        #: (`SimConfig.misplaced_deters_steps`).
+        self.deterred = 0
 
     # -- scene set-up -------------------------------------------------------------------------------------
     def reset(self, layout: Layout, rng: np.random.Generator) -> None:
@@ -119,7 +122,7 @@ class Crowd:
             fresh = Person(slot=p.slot)
             for f in fields(Person):
                 setattr(p, f.name, getattr(fresh, f.name))
-        self.time, self.robot_yaw = 0.0, 0.0
+        self.time, self.robot_yaw, self.deterred = 0.0, 0.0, 0
         n = int(rng.integers(min(1, self.cfg.max_people), self.cfg.max_people + 1))
         mix = np.array(self.cfg.initial_mix, dtype=float)
         while self.count() < n:
@@ -295,6 +298,12 @@ class Crowd:
           `put_off_steps` decisions a passer-by among them does not come over on their own (a look or a wave
           aimed at them still can draw them in). This is what makes waiting pay where the label is wait
           (issue 10 item 3; `env calibrate`'s wait-only gains);
+        - with `misplaced_engages` off, such a misplaced look or wave also engages nobody and draws nobody in;
+        - with `ignored_leave_p` > 0, someone engaged or coming over (within `engage_range_m`, facing the robot, no
+          hand out) whom the robot faces and waits at gives up and walks away with that probability: a greeting
+          put off costs what it would have won (rule 3's label pays now, not only a decision later);
+        - with `misplaced_deters_steps` N > 0, after such a misplaced look or wave the robot looks odd for N
+          decisions: newcomers who would have come over pass by instead, and no passer-by comes over on their own;
         - a handshake: the target who accepts it shakes, then walks away; one who refuses is put off.
         """
         cfg = self.cfg
@@ -302,6 +311,8 @@ class Crowd:
         faced = [p for p in self.active() if self.faced_by_robot(p, yaw)]
         receptive = [p for p in faced if self.sees_robot(p) and p.behaviour not in (LEAVING, PHOTO) and not p.shook]
         misplaced = action in (LOOK, WAVE) and action not in acceptable and HANDSHAKE not in acceptable
+        if misplaced and cfg.misplaced_deters_steps:
+            self.deterred = cfg.misplaced_deters_steps
         for p in self.active():
             seen, facing_it = self.sees_robot(p), p in faced
             if p.behaviour == PHOTO and seen and facing_it and action in (WAVE, HANDSHAKE):
@@ -313,7 +324,14 @@ class Crowd:
             if action == WAVE and seen and not receptive:
                 p.engagement = max(0.0, p.engagement - cfg.misplaced_annoyance)
                 continue
+            if misplaced and not cfg.misplaced_engages:
+                continue
             if not (seen and facing_it) or p.behaviour in (LEAVING, PHOTO) or p.shook:
+                continue
+            if (action == WAIT and cfg.ignored_leave_p > 0 and p.behaviour in (ENGAGED, APPROACHING) and not p.ready
+                    and p.distance() <= cfg.engage_range_m and p.facing() >= cfg.engage_facing_min
+                    and rng.random() < cfg.ignored_leave_p):
+                self._leave(p, rng)
                 continue
             if action == LOOK:
                 p.engagement = min(1.0, p.engagement + cfg.look_gain * self.proximity(p))
@@ -344,7 +362,8 @@ class Crowd:
             p.age += 1
             p.timer -= 1
             b = p.behaviour
-            if b == PASSING and self.sees_robot(p) and not p.shook and not p.put_off and rng.random() < 0.04:
+            if (b == PASSING and self.sees_robot(p) and not p.shook and not p.put_off and not self.deterred
+                    and rng.random() < 0.04):
                 p.engagement = max(p.engagement, float(rng.uniform(0.4, 0.6)))
                 self._approach(p, rng)
             elif b == ENGAGED:
@@ -397,7 +416,10 @@ class Crowd:
         if self.count() < cfg.max_people and rng.random() < cfg.arrival_rate:
             mix = np.array(cfg.arrival_mix, dtype=float)
             kind = (PASSING, APPROACHING, PHOTO, GROUP)[int(rng.choice(4, p=mix / mix.sum()))]
+            if kind == APPROACHING and self.deterred:
+                kind = PASSING
             self._spawn(kind, rng, initial=False, room=cfg.max_people - self.count())
+        self.deterred = max(0, self.deterred - 1)
 
     # -- motion, one camera frame ---------------------------------------------------------------------
     def advance(self, dt: float) -> None:

@@ -1,0 +1,243 @@
+"""`mdarqn env reward-probe`: can this world's rewards teach its labels, to a learner that sees perfectly? (issue 11)
+
+`env probe` asks whether the network can *see* the labels (supervised, on the oracle's answers). This asks
+the other half of whether a campaign can reach Table I: whether the paper's reward (section V-C: +1 for a
+handshake taken, -penalty for one refused, 0 otherwise), collected and learnt as the campaign's protocol
+does (section V-D), makes the labelled action the one with the highest value. A learner that fails here
+fails with any network, because nothing it could see would help it.
+
+The learner perceives exactly what the volunteers' oracle reads (`envs/sim/task.py`): the number of the
+rule that decides the state (1 a hand held out ... 6 nobody to engage), and with `detail="cues"` also
+coarse cues of the person the rule is about (distance band, facing, coming closer, moving away). Its
+Q-function is a table over those states, and each day it *fits its targets exactly*: the limit of a
+network that learns the day's memory perfectly. Everything else is the campaign's protocol, from the
+config:
+
+- collect `collect.steps_per_day`, in scenes of `collect.episode_steps`, epsilon-greedy on the fused
+  values with the campaign's linear anneal over all steps so far (`policy.*`; greedy ties broken at random,
+  as the agent's `greedy_action` does); unrendered, so exploratory steps do not turn the head toward what
+  moves as the campaign's stimulus steering does (paper V-B);
+- keep the last `learn.replay_capacity` experiences;
+- fitted Q iteration (eq. 1 with the target fixed between copies): Q(s, a) = the mean over the memory's
+  experiences (s, a, r, s') of r + gamma * max_a' Q_target(s', a'). One copy a day, the paper's
+  update_target stage: one backup a day; with `learn.target_sync_every` N > 0 one backup per N of the day's
+  `passes * mini_buffer / minibatch` updates;
+- evaluate the greedy policy on a held-out test walk under the test set's uniform behaviour policy
+  (calibration's held-out seeds) against the oracle's acceptable sets: Table I's accuracy, TPR and FPR, and
+  live: the greedy policy's handshake ratio over `evaluate.live_steps` steps of other held-out worlds.
+
+A state of this learner is a rule, and each rule has one acceptable set, so a learner whose greedy action is
+acceptable in every rule scores 1: the ceiling here is 1 by construction, and whatever is lost is lost to
+what the rewards say.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action
+from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS, WAIT
+
+DETAILS: tuple[str, ...] = ("rule", "cues")
+#: Training worlds of run k start at TRAIN_BASE + 100_000 * k (clear of campaigns' and calibration's seeds).
+TRAIN_BASE = 600_000
+#: Live worlds: calibration's held-out block for its run 7 (the test walk uses the probe's `seed`).
+LIVE_SEED_SET = 7
+#: The test walk's behaviour draws its actions from this generator seed (plus the probe's seed).
+TEST_BEHAVIOUR_SEED = 5
+
+State = tuple[int, ...]
+
+
+def perceived_state(info: dict, detail: str = "rule") -> State:
+    """What this learner sees of a decision: (rule,) or, with "cues", (rule, distance band 0-3 at 1 / 2 /
+    3.5 m, facing the robot, coming closer, moving away) of the person the rule is about."""
+    r = int(info["rule"])
+    slot = info.get("rule_slot")
+    if detail == "rule" or slot is None:
+        return (r,)
+    c = next(c for c in info["cues"] if c["slot"] == slot)
+    d = float(c["distance"])
+    return (r, int(d > 1.0) + int(d > 2.0) + int(d > 3.5), int(c["facing"] > 0.5), int(c["radial"] < -0.2),
+            int(c["radial"] > 0.2))
+
+
+def fitted_q(memory: list[tuple[State, int, float, State]], target: dict[State, np.ndarray],
+             gamma: float) -> dict[State, np.ndarray]:
+    """One backup of fitted Q iteration: Q(s, a) = mean over the memory's (s, a, r, s') of
+    r + gamma * max_a' target(s', a') (0 for a state the target has never seen). Pairs (s, a) absent from
+    the memory keep the target's value (0 for a new state)."""
+    sums: dict[tuple[State, int], list[float]] = defaultdict(lambda: [0.0, 0.0])
+    for s, a, r, s2 in memory:
+        nxt = target.get(s2)
+        y = r + gamma * (float(nxt.max()) if nxt is not None else 0.0)
+        acc = sums[(s, a)]
+        acc[0] += y
+        acc[1] += 1.0
+    q = {s: v.copy() for s, v in target.items()}
+    for (s, a), (total, n) in sums.items():
+        q.setdefault(s, np.zeros(N_ACTIONS))[a] = total / n
+    return q
+
+
+def backups_per_day(cfg: Any) -> int:
+    """Target copies, i.e. Bellman backups, in one day: 1 (the paper), or one per `target_sync_every` updates."""
+    n = int(cfg.learn.target_sync_every)
+    if n <= 0:
+        return 1
+    updates = cfg.learn.passes * cfg.learn.mini_buffer // cfg.learn.minibatch
+    return max(1, math.ceil(updates / n))
+
+
+def walk(env: Any, seeds: list[int], steps: int, episode: int,
+         choose: Callable[[dict], int]) -> Iterator[tuple[dict, int, float, dict]]:
+    """(info, action, reward, next info) for `steps` decisions, a fresh scene from the next seed every
+    `episode` decisions (and whenever a scene ends within one)."""
+    done, k = 0, 0
+    while done < steps:
+        _, info = env.reset(seed=int(seeds[k % len(seeds)]))
+        k += 1
+        for _ in range(min(episode, steps - done)):
+            a = choose(info)
+            _, r, _, truncated, nxt = env.step(a)
+            yield info, a, float(r), nxt
+            done += 1
+            info = nxt
+            if truncated:
+                _, info = env.reset()
+
+
+def score(chosen: list[int], acceptable: list[list[int]]) -> dict[str, float | None]:
+    """Table I's accuracy (chosen in the acceptable set), TPR (handshake chosen where acceptable) and FPR
+    (handshake chosen where it is not)."""
+    right = [c in a for c, a in zip(chosen, acceptable, strict=True)]
+    pos = [c == HANDSHAKE for c, a in zip(chosen, acceptable, strict=True) if HANDSHAKE in a]
+    neg = [c == HANDSHAKE for c, a in zip(chosen, acceptable, strict=True) if HANDSHAKE not in a]
+    return {"accuracy": float(np.mean(right)) if right else None, "tpr": float(np.mean(pos)) if pos else None,
+            "fpr": float(np.mean(neg)) if neg else None}
+
+
+def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", test_steps: int | None = None,
+             advance: Callable[[int], Any] = lambda n=1: None) -> dict[str, Any]:
+    """One campaign of the perfect-perception learner (module docstring); its per-day report."""
+    from mdarqn_cli.config_sim import SimConfig
+    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
+    from mdarqn_cli.envs.sim.env import SocialInteractionEnv
+
+    if detail not in DETAILS:
+        raise ValueError(f"detail must be one of {DETAILS}, got {detail!r}")
+    env = SocialInteractionEnv(SimConfig.from_dict(dict(cfg.env.sim)), cfg.reward.failure_penalty, render=False)
+    episode = int(cfg.collect.episode_steps)
+    rng = np.random.default_rng([TRAIN_BASE, run, seed])
+    behaviour = np.random.default_rng([TEST_BEHAVIOUR_SEED, seed])
+    n_test = int(test_steps or cfg.evaluate.test_steps)
+    try:
+        test = [(perceived_state(i, detail), list(i["oracle"]["acceptable"]), int(i["rule"]))
+                for i, _, _, _ in walk(env, held_out_seeds(16, seed), n_test, episode,
+                                       lambda _: int(behaviour.integers(N_ACTIONS)))]
+        advance(n_test)
+        schedule = EpsilonSchedule(cfg.policy.epsilon_start, cfg.policy.epsilon_end, cfg.policy.anneal_steps)
+        q: dict[State, np.ndarray] = {}
+        memory: list[tuple[State, int, float, State]] = []
+        clock = 0
+        days = []
+        for day in range(1, cfg.days + 1):
+            frozen = {s: v.copy() for s, v in q.items()}
+
+            def choose(info: dict, frozen: dict = frozen) -> int:
+                nonlocal clock
+                eps = schedule(clock)
+                clock += 1
+                if rng.random() < eps:
+                    return int(rng.integers(N_ACTIONS))
+                return greedy_action(frozen.get(perceived_state(info, detail), np.zeros(N_ACTIONS)), rng)
+
+            n = cfg.steps_on(day)
+            seeds = [TRAIN_BASE + 100_000 * run + 1000 * day + k for k in range(1000)]
+            hands = [0, 0]
+            for info, a, r, nxt in walk(env, seeds, n, episode, choose):
+                memory.append((perceived_state(info, detail), a, r, perceived_state(nxt, detail)))
+                if a == HANDSHAKE:
+                    hands[0] += 1
+                    hands[1] += r > 0
+            memory = memory[-int(cfg.learn.replay_capacity):]
+            for _ in range(backups_per_day(cfg)):
+                q = fitted_q(memory, q, float(cfg.learn.gamma))
+            greedy = {s: greedy_action(v, rng) for s, v in q.items()}
+            chosen = [greedy.get(s, WAIT) for s, _, _ in test]
+            live = [0, 0]
+            for _, a, r, _ in walk(env, held_out_seeds(4, LIVE_SEED_SET + 10 * seed), int(cfg.evaluate.live_steps),
+                                   episode, lambda i, greedy=greedy: greedy.get(perceived_state(i, detail), WAIT)):
+                if a == HANDSHAKE:
+                    live[0] += 1
+                    live[1] += r > 0
+            by_rule: dict[str, list[int]] = {}
+            for c, (_, _, rule) in zip(chosen, test, strict=True):
+                by_rule.setdefault(str(rule), [0] * N_ACTIONS)[c] += 1
+            days.append({"day": day, **score(chosen, [a for _, a, _ in test]),
+                         "greedy_actions": [chosen.count(k) for k in range(N_ACTIONS)],
+                         "greedy_by_rule": dict(sorted(by_rule.items())),
+                         "q_by_rule": {str(s[0]): [round(float(x), 4) for x in v] for s, v in sorted(q.items())
+                                       if len(s) == 1},
+                         "live_offered": live[0], "live_taken": live[1],
+                         "live_ratio": live[1] / live[0] if live[0] else None,
+                         "collected_offered": hands[0], "collected_taken": hands[1]})
+            advance(n)
+    finally:
+        env.close()
+    acceptable = [a for _, a, _ in test]
+    constants = {k: score([k] * len(test), acceptable)["accuracy"] for k in range(N_ACTIONS)}
+    return {"days": days, "constants": constants, "test_steps": len(test)}
+
+
+def reward_probe(cfg: Any, *, runs: int = 1, seed: int = 0, detail: str = "rule", test_steps: int | None = None,
+                 workers: int = 1, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+    """`runs` campaigns of the perfect-perception learner on different training worlds, one held-out test
+    walk; the report of `mdarqn env reward-probe --json`: per day the mean and range over runs. With `workers`
+    > 1 the runs go to that many processes (the same figures: each run draws from its own generators)."""
+    if runs < 1 or workers < 1:
+        raise ValueError(f"runs and workers must be >= 1, got {runs}, {workers}")
+    t0 = time.monotonic()
+    bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
+    n_test = int(test_steps or cfg.evaluate.test_steps)
+    per_run = n_test + sum(cfg.steps_on(d) for d in range(1, cfg.days + 1))
+    with bar("reward-probe", total=runs * per_run) as b:
+        if workers == 1 or runs == 1:
+            reports = [run_once(cfg, run=k, seed=seed, detail=detail, test_steps=n_test, advance=b.advance)
+                       for k in range(runs)]
+        else:
+            with ProcessPoolExecutor(min(workers, runs)) as pool:
+                futures = [pool.submit(run_once, cfg, run=k, seed=seed, detail=detail, test_steps=n_test)
+                           for k in range(runs)]
+                reports = []
+                for f in futures:
+                    reports.append(f.result())
+                    b.advance(per_run)
+    days = []
+    for d in range(cfg.days):
+        per_run = [r["days"][d] for r in reports]
+        row: dict[str, Any] = {"day": d + 1}
+        for key in ("accuracy", "tpr", "fpr", "live_ratio"):
+            vals = [p[key] for p in per_run if p[key] is not None]
+            row[key] = float(np.mean(vals)) if vals else None
+            row[f"{key}_range"] = [float(min(vals)), float(max(vals))] if vals else None
+        row["per_run"] = per_run
+        days.append(row)
+    constants = reports[0]["constants"]
+    names = ("wait", "look", "wave", "handshake")
+    return {"days": days, "last": {k: days[-1][k] for k in ("accuracy", "tpr", "fpr", "live_ratio")},
+            "constant": {names[k]: v for k, v in constants.items()},
+            "best_constant_accuracy": max(constants.values()), "ceiling_accuracy": 1.0,
+            "runs": runs, "detail": detail, "backups_per_day": backups_per_day(cfg),
+            "failure_penalty": cfg.reward.failure_penalty, "gamma": cfg.learn.gamma,
+            "replay_capacity": cfg.learn.replay_capacity, "days_run": cfg.days,
+            "test_steps": reports[0]["test_steps"], "seconds": round(time.monotonic() - t0, 1)}

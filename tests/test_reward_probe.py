@@ -1,0 +1,94 @@
+"""`env reward-probe`: a learner that sees what the oracle reads, learning from the paper's rewards under a
+campaign's protocol (issue 11). Fitted Q by hand, the protocol's backups, and what it must learn from rewards alone."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mdarqn_cli.config import resolve
+from mdarqn_cli.evaluation.reward_probe import (
+    backups_per_day,
+    fitted_q,
+    perceived_state,
+    reward_probe,
+    run_once,
+    score,
+)
+from tests.cli import mdarqn
+
+
+def test_fitted_q_by_hand():
+    memory = [((1,), 3, 1.0, (6,)), ((1,), 3, -1.0, (6,)), ((6,), 0, 0.0, (1,)), ((2,), 1, 0.0, (9,))]
+    target = {(1,): np.array([0.0, 0.0, 0.0, 2.0]), (6,): np.array([0.5, 0.0, 0.0, 0.0])}
+    q = fitted_q(memory, target, gamma=0.5)
+    # Q(1, S) = mean(1 + 0.5 * 0.5, -1 + 0.5 * 0.5) = 0.25; Q(6, W) = 0 + 0.5 * max(0, 0, 0, 2) = 1
+    assert q[(1,)].tolist() == [0.0, 0.0, 0.0, 0.25]
+    assert q[(6,)].tolist() == [1.0, 0.0, 0.0, 0.0]
+    # a successor the target never saw bootstraps from 0; a new state's other actions start at 0
+    assert q[(2,)].tolist() == [0.0, 0.0, 0.0, 0.0]
+    assert target[(1,)].tolist() == [0.0, 0.0, 0.0, 2.0]  # the target itself is left alone
+
+
+def test_backups_follow_the_target_copies():
+    paper = resolve("paper")
+    assert backups_per_day(paper) == 1  # the update_target stage, once a day
+    # 10 passes x 2,000 / 25 = 800 updates, a copy every 60: 14 backups
+    assert backups_per_day(resolve("paper", overrides=["learn.target_sync_every=60"])) == 14
+
+
+def test_score_by_hand():
+    chosen = [3, 0, 3, 1]
+    acceptable = [[3], [0, 1], [1, 2], [0]]
+    s = score(chosen, acceptable)
+    assert s == {"accuracy": 0.5, "tpr": 1.0, "fpr": pytest.approx(1 / 3)}
+
+
+def test_perceived_state_reads_the_person_the_rule_is_about():
+    info = {"rule": 3, "rule_slot": 4,
+            "cues": [{"slot": 1, "distance": 0.8, "facing": -1.0, "radial": 0.0},
+                     {"slot": 4, "distance": 2.5, "facing": 0.9, "radial": -0.5}]}
+    assert perceived_state(info) == (3,)
+    assert perceived_state(info, "cues") == (3, 2, 1, 1, 0)
+    assert perceived_state({"rule": 6, "rule_slot": None, "cues": []}, "cues") == (6,)
+
+
+def test_rewards_alone_teach_the_held_out_hand():
+    """With gamma 0 a day's value of each action is its mean reward: a hand held out (rule 1) is taken with
+    probability hs_p_ready = 0.92, so Q(rule 1, handshake) ~ 0.92 - 0.08 * penalty > 0 = every other action's, and
+    with nobody in reach (rule 6) an offered hand always fails: Q = -penalty. Whatever the gestures' noise, the
+    learnt policy must shake every held-out hand and never offer one to nobody."""
+    cfg = resolve("smoke", overrides=["learn.gamma=0", "days=2", "collect.steps_per_day=[400]",
+                                      "collect.episode_steps=25", "learn.replay_capacity=800",
+                                      "evaluate.test_steps=120", "evaluate.live_steps=40"])
+    report = run_once(cfg)
+    last = report["days"][-1]
+    q1, q6 = np.array(last["q_by_rule"]["1"]), np.array(last["q_by_rule"]["6"])
+    assert q1[3] > 0.5 and q1[3] == q1.max()
+    assert q6[3] == pytest.approx(-cfg.reward.failure_penalty)
+    by_rule = last["greedy_by_rule"]
+    assert "1" in by_rule and by_rule["1"][3] == sum(by_rule["1"])  # every held-out hand is shaken
+    assert by_rule.get("6", [0, 0, 0, 0])[3] == 0
+    # the constants are the shares of the test walk whose acceptable set holds each action
+    assert 0 < report["constants"][0] < 1 and report["test_steps"] == 120
+
+
+def test_cli_json_and_bad_input():
+    r = mdarqn("env", "reward-probe", "-c", "smoke", "--runs", "2", "--json")
+    rep = json.loads(r.stdout)
+    assert rep["runs"] == 2 and len(rep["days"]) == 3 and rep["ceiling_accuracy"] == 1.0
+    lo, hi = rep["days"][0]["accuracy_range"]
+    assert lo <= rep["days"][0]["accuracy"] <= hi and len(rep["days"][0]["per_run"]) == 2
+    assert rep["best_constant_accuracy"] == max(rep["constant"].values())
+    for args in (["--detail", "pixels"], ["--runs", "0"]):
+        bad = mdarqn("env", "reward-probe", "-c", "smoke", *args, check=False)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_runs_in_processes_give_the_same_figures():
+    cfg = resolve("smoke")
+    one = reward_probe(cfg, runs=2, workers=1)
+    two = reward_probe(cfg, runs=2, workers=2)
+    assert one["days"] == two["days"] and one["constant"] == two["constant"]
