@@ -92,3 +92,16 @@ def test_runs_in_processes_give_the_same_figures():
     one = reward_probe(cfg, runs=2, workers=1)
     two = reward_probe(cfg, runs=2, workers=2)
     assert one["days"] == two["days"] and one["constant"] == two["constant"]
+
+
+def test_by_rule_by_hand():
+    from mdarqn_cli.evaluation.reward_probe import by_rule
+
+    # two runs' last days: rule 6 (acceptable {wait}) played wait 3 times and wave once in run 1, wave twice in run 2
+    days = [{"greedy_by_rule": {"6": [3, 0, 1, 0]}, "q_by_rule": {"6": [0.5, 0.2, 0.4, -1.0]}},
+            {"greedy_by_rule": {"6": [0, 0, 2, 0]}, "q_by_rule": {"6": [0.3, 0.1, 0.6, -1.0]}}]
+    r = by_rule(days)["6"]
+    assert r["greedy_actions"] == [3, 0, 3, 0] and r["right"] == 0.5 and r["test_steps"] == 3
+    # preference: (0.5 - 0.4) and (0.3 - 0.6), their mean
+    assert r["label_preference"] == pytest.approx(-0.1)
+    assert by_rule(days)["1"]["right"] is None and by_rule(days)["1"]["label_preference"] is None

@@ -199,6 +199,34 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
     return {"days": days, "constants": constants, "test_steps": len(test)}
 
 
+def by_rule(last_days: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Where the accuracy of a day is lost, rule by rule, over runs: the test steps the rule decides (per run), the
+    share where the greedy action is acceptable, the greedy actions summed over runs, and the mean over runs of
+    the rewards' preference for the label: max Q over the rule's acceptable actions minus max Q over the others
+    (> 0: the rewards teach the label; about 0: a tie the learner breaks by noise)."""
+    from mdarqn_cli.envs.sim.task import RULE_NAMES, RULES
+
+    out: dict[str, dict[str, Any]] = {}
+    for rule, spec in RULES.items():
+        key = str(rule)
+        counts = np.zeros(N_ACTIONS, dtype=np.int64)
+        prefs = []
+        for d in last_days:
+            counts += np.asarray(d["greedy_by_rule"].get(key, [0] * N_ACTIONS))
+            q = d["q_by_rule"].get(key)
+            if q is not None:
+                good = [q[a] for a in spec["acceptable"]]
+                bad = [q[a] for a in range(N_ACTIONS) if a not in spec["acceptable"]]
+                prefs.append(max(good) - max(bad))
+        n = int(counts.sum())
+        out[key] = {"name": RULE_NAMES[rule], "acceptable": list(spec["acceptable"]),
+                    "test_steps": n // max(len(last_days), 1),
+                    "right": float(counts[spec["acceptable"]].sum() / n) if n else None,
+                    "greedy_actions": counts.tolist(),
+                    "label_preference": float(np.mean(prefs)) if prefs else None}
+    return out
+
+
 def reward_probe(cfg: Any, *, runs: int = 1, seed: int = 0, detail: str = "rule", test_steps: int | None = None,
                  workers: int = 1, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """`runs` campaigns of the perfect-perception learner on different training worlds, one held-out test
@@ -235,6 +263,7 @@ def reward_probe(cfg: Any, *, runs: int = 1, seed: int = 0, detail: str = "rule"
     constants = reports[0]["constants"]
     names = ("wait", "look", "wave", "handshake")
     return {"days": days, "last": {k: days[-1][k] for k in ("accuracy", "tpr", "fpr", "live_ratio")},
+            "last_by_rule": by_rule([r["days"][-1] for r in reports]),
             "constant": {names[k]: v for k, v in constants.items()},
             "best_constant_accuracy": max(constants.values()), "ceiling_accuracy": 1.0,
             "runs": runs, "detail": detail, "backups_per_day": backups_per_day(cfg),
