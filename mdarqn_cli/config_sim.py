@@ -106,12 +106,12 @@ class SimConfig:
     #: a conversation draws its people over, so the rewards prefer waving where the label says wait.
     misplaced_engages: bool = True
     #: Probability that someone engaged with the robot or coming over to it (within `engage_range_m`, facing it,
-    #: no hand out yet) whom the robot faces and neither looks at nor waves at gives up and walks away at that
-    #: decision. 0 is the world before `env reward-probe`: greeting now and greeting a decision later then return
+    #: no hand out yet) whom the robot faces and waits at, where the label is a greeting (no wait acceptable),
+    #: gives up and walks away at that decision. 0 is the world before `env reward-probe`: greeting now and greeting a decision later then return
     #: the same, so the rewards cannot teach "greet" (rule 3) to any learner.
     ignored_leave_p: float = 0.0
-    #: Decisions for which, after a misplaced look or wave, the robot looks odd to newcomers: one who would have come
-    #: over walks by instead, and no passer-by comes over on their own. 0 is the world before `env reward-probe`:
+    #: Decisions for which, after a misplaced look or wave, the robot looks odd: people keep clear of it (nobody new
+    #: arrives) and no passer-by comes over on their own. 0 is the world before `env reward-probe`:
     #: with nobody to engage (rule 6) a gesture then costs nothing, and the rewards cannot teach "wait" there.
     misplaced_deters_steps: int = 0
     #: A diagnostic variant, not the paper's world: everyone wears the same shades (`people.ALIKE_SHADES`), so an

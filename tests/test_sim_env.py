@@ -450,9 +450,10 @@ def test_a_misplaced_wave_engages_nobody_without_misplaced_engages():
 
 
 def test_someone_ignored_walks_away_with_ignored_leave_p():
-    """`sim.ignored_leave_p`: an engaged person within engage range, facing the robot, no hand out, whom the robot
-    faces and waits at, walks away with that probability; a look keeps them; someone with a hand out, or one the
-    robot does not face, is not affected. At 1 it is certain, at 0 (the world before) it never happens."""
+    """`sim.ignored_leave_p`: where the label is a greeting, an engaged person within engage range, facing the robot,
+    no hand out, whom the robot faces and waits at, walks away with that probability; a look keeps them; someone
+    with a hand out, or one the robot does not face, is not affected, nor anyone where the label accepts waiting.
+    At 1 it is certain, at 0 (the world before) it never happens."""
     from mdarqn_cli.constants import LOOK, WAVE
     from mdarqn_cli.envs.sim.people import LEAVING
 
@@ -466,6 +467,11 @@ def test_someone_ignored_walks_away_with_ignored_leave_p():
     near.behaviour = ENGAGED
     crowd.react(WAIT, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
     assert near.behaviour == LEAVING and ready.behaviour == ENGAGED and aside.behaviour == ENGAGED
+    # where the label accepts waiting (someone at the edge of the gaze, the crop showing nobody to greet): nobody
+    crowd, rng = _alone(SimConfig(ignored_leave_p=1.0))
+    near = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.3)
+    crowd.react(WAIT, 0.0, None, False, rng, acceptable=(WAIT,))
+    assert near.behaviour == ENGAGED
     crowd, rng = _alone(SimConfig(ignored_leave_p=0.0))
     near = _person(crowd, 0, ENGAGED, (2.0, 0.0), math.pi, 0.3)
     crowd.react(WAIT, 0.0, None, False, rng, acceptable=(LOOK, WAVE))
@@ -481,25 +487,22 @@ def test_someone_ignored_walks_away_with_ignored_leave_p():
 
 
 def test_a_misplaced_gesture_deters_newcomers_for_misplaced_deters_steps():
-    """`sim.misplaced_deters_steps` N: after a look or a wave where only waiting is right, for N decisions every
-    newcomer who would have come over walks by instead; a welcome gesture deters nobody; after N decisions
-    newcomers come over again (arrival_mix all approaching, so every arrival is one)."""
+    """`sim.misplaced_deters_steps` N: after a look or a wave where only waiting is right, nobody new arrives for N
+    decisions (arrival_rate 1: otherwise one arrives every decision); a welcome gesture deters nobody; after N
+    decisions people arrive again."""
     from mdarqn_cli.constants import LOOK
-    from mdarqn_cli.envs.sim.people import APPROACHING, PASSING
 
-    crowd, rng = _alone(SimConfig(misplaced_deters_steps=3, arrival_rate=1.0, arrival_mix=(0.0, 1.0, 0.0, 0.0)))
+    crowd, rng = _alone(SimConfig(misplaced_deters_steps=3, arrival_rate=1.0))
     crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT, LOOK))  # accepted: nobody deterred
     assert crowd.deterred == 0
     crowd.react(LOOK, 0.0, None, False, rng, acceptable=(WAIT,))
-    kinds = []
+    arrived = []
     for _ in range(5):
-        before = {p.slot for p in crowd.active()}
         crowd.end_step(rng)
-        new = [p for p in crowd.active() if p.slot not in before]
-        kinds.append(new[0].behaviour if new else None)
-        for p in new:
+        arrived.append(crowd.count())
+        for p in crowd.people:
             p.active = False  # keep room for the next arrival
-    assert kinds[:3] == [PASSING] * 3 and kinds[3:] == [APPROACHING] * 2
+    assert arrived == [0, 0, 0, 1, 1]
 
 
 def test_the_new_reaction_keys_are_validated():

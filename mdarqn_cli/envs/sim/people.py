@@ -299,11 +299,14 @@ class Crowd:
           aimed at them still can draw them in). This is what makes waiting pay where the label is wait
           (issue 10 item 3; `env calibrate`'s wait-only gains);
         - with `misplaced_engages` off, such a misplaced look or wave also engages nobody and draws nobody in;
-        - with `ignored_leave_p` > 0, someone engaged or coming over (within `engage_range_m`, facing the robot, no
-          hand out) whom the robot faces and waits at gives up and walks away with that probability: a greeting
-          put off costs what it would have won (rule 3's label pays now, not only a decision later);
+        - with `ignored_leave_p` > 0, where the label is a greeting (the acceptable set holds no wait: rules 1, 3,
+          4), someone engaged or coming over (within `engage_range_m`, facing the robot, no hand out) whom the
+          robot faces and waits at gives up and walks away with that probability: a greeting put off costs what
+          it would have won (rule 3's label pays now, not only a decision later). Keyed to the label, so that
+          someone at the edge of the gaze, outside the crop, does not make waiting wrong where the frames show
+          nobody to greet;
         - with `misplaced_deters_steps` N > 0, after such a misplaced look or wave the robot looks odd for N
-          decisions: newcomers who would have come over pass by instead, and no passer-by comes over on their own;
+          decisions: people keep clear of it (nobody new arrives), and no passer-by comes over on their own;
         - a handshake: the target who accepts it shakes, then walks away; one who refuses is put off.
         """
         cfg = self.cfg
@@ -328,7 +331,8 @@ class Crowd:
                 continue
             if not (seen and facing_it) or p.behaviour in (LEAVING, PHOTO) or p.shook:
                 continue
-            if (action == WAIT and cfg.ignored_leave_p > 0 and p.behaviour in (ENGAGED, APPROACHING) and not p.ready
+            if (action == WAIT and WAIT not in acceptable and cfg.ignored_leave_p > 0
+                    and p.behaviour in (ENGAGED, APPROACHING) and not p.ready
                     and p.distance() <= cfg.engage_range_m and p.facing() >= cfg.engage_facing_min
                     and rng.random() < cfg.ignored_leave_p):
                 self._leave(p, rng)
@@ -413,11 +417,9 @@ class Crowd:
                 loud = 1.5 / max(p.distance(), 0.5)
             if loud > loudest:
                 loudest, self.sound = loud, {"direction": p.bearing()}
-        if self.count() < cfg.max_people and rng.random() < cfg.arrival_rate:
+        if self.count() < cfg.max_people and rng.random() < cfg.arrival_rate and not self.deterred:
             mix = np.array(cfg.arrival_mix, dtype=float)
             kind = (PASSING, APPROACHING, PHOTO, GROUP)[int(rng.choice(4, p=mix / mix.sum()))]
-            if kind == APPROACHING and self.deterred:
-                kind = PASSING
             self._spawn(kind, rng, initial=False, room=cfg.max_people - self.count())
         self.deterred = max(0, self.deterred - 1)
 
