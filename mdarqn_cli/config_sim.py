@@ -101,18 +101,17 @@ class SimConfig:
     #: passer-by among them does not come over on their own (issue 10 item 3: it makes waiting pay where only
     #: waiting is right; 8 was too short to show, 20-30 gave the same gains, README). 0: no put-off.
     put_off_steps: int = 20
-    #: Whether a misplaced look or wave (above) still raises the engagement of those it reaches and can draw them
-    #: in. True is the world before `env reward-probe` (README "Can the rewards teach the labels?"): there a wave at
-    #: a conversation draws its people over, so the rewards prefer waving where the label says wait.
+    #: Three reactions measured with `env reward-probe` (README "Can the rewards teach the labels at all?"); each
+    #: default keeps the world as it was, none is adopted. misplaced_engages: whether a misplaced look or wave (above)
+    #: still raises the engagement of those it reaches and can draw them in (a wave at a conversation draws its
+    #: people over, so the rewards may prefer waving where the label says wait).
     misplaced_engages: bool = True
     #: Probability that someone engaged with the robot or coming over to it (within `engage_range_m`, facing it,
     #: no hand out yet) whom the robot faces and waits at, where the label is a greeting (no wait acceptable),
-    #: gives up and walks away at that decision. 0 is the world before `env reward-probe`: greeting now and greeting a decision later then return
-    #: the same, so the rewards cannot teach "greet" (rule 3) to any learner.
+    #: gives up and walks away at that decision. At 0 a greeting a decision late returns about what one now does.
     ignored_leave_p: float = 0.0
     #: Decisions for which, after a misplaced look or wave, the robot looks odd: people keep clear of it (nobody new
-    #: arrives) and no passer-by comes over on their own. 0 is the world before `env reward-probe`:
-    #: with nobody to engage (rule 6) a gesture then costs nothing, and the rewards cannot teach "wait" there.
+    #: arrives) and no passer-by comes over on their own. The cost is hidden from the next frames.
     misplaced_deters_steps: int = 0
     #: A diagnostic variant, not the paper's world: everyone wears the same shades (`people.ALIKE_SHADES`), so an
     #: offered hand has the same grey contrast against its torso for everyone. The people are drawn as before
