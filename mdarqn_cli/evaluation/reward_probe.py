@@ -46,6 +46,7 @@ import numpy as np
 
 from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action
 from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS, WAIT
+from mdarqn_cli.evaluation.metrics import table1_metrics
 
 DETAILS: tuple[str, ...] = ("rule", "cues")
 #: Training worlds of run k start at TRAIN_BASE + 100_000 * k (clear of campaigns' and calibration's seeds).
@@ -117,13 +118,9 @@ def walk(env: Any, seeds: list[int], steps: int, episode: int,
 
 
 def score(chosen: list[int], acceptable: list[list[int]]) -> dict[str, float | None]:
-    """Table I's accuracy (chosen in the acceptable set), TPR (handshake chosen where acceptable) and FPR
-    (handshake chosen where it is not)."""
-    right = [c in a for c, a in zip(chosen, acceptable, strict=True)]
-    pos = [c == HANDSHAKE for c, a in zip(chosen, acceptable, strict=True) if HANDSHAKE in a]
-    neg = [c == HANDSHAKE for c, a in zip(chosen, acceptable, strict=True) if HANDSHAKE not in a]
-    return {"accuracy": float(np.mean(right)) if right else None, "tpr": float(np.mean(pos)) if pos else None,
-            "fpr": float(np.mean(neg)) if neg else None}
+    """Table I's accuracy, TPR and FPR (`metrics.table1_metrics`; handshake is positive)."""
+    m = table1_metrics(chosen, acceptable)
+    return {"accuracy": m["accuracy"], "tpr": m["tpr"], "fpr": m["fpr"]}
 
 
 def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", test_steps: int | None = None,
