@@ -101,17 +101,21 @@ class SimConfig:
     #: passer-by among them does not come over on their own (issue 10 item 3: it makes waiting pay where only
     #: waiting is right; 8 was too short to show, 20-30 gave the same gains, README). 0: no put-off.
     put_off_steps: int = 20
-    #: Three reactions measured with `env reward-probe` (README "Can the rewards teach the labels at all?"); each
-    #: default keeps the world as it was, none is adopted. misplaced_engages: whether a misplaced look or wave (above)
-    #: still raises the engagement of those it reaches and can draw them in (a wave at a conversation draws its
-    #: people over, so the rewards may prefer waving where the label says wait).
+    #: Two reactions measured with `env reward-probe` and `env calibrate` (README "Can the rewards teach the labels
+    #: at all?"). misplaced_engages: whether a misplaced look or wave (above) still raises the engagement of those it
+    #: reaches and can draw them in (a wave at a conversation then draws its people over, so the rewards can prefer
+    #: waving where the label says wait). Kept True: off, beside ignored_leave_p, a hand is acceptable at 14.5 % of
+    #: calibration's steps, under its 15 %.
     misplaced_engages: bool = True
     #: Probability that someone engaged with the robot or coming over to it (within `engage_range_m`, facing it,
     #: no hand out yet) whom the robot faces and waits at, where the label is a greeting (no wait acceptable),
-    #: gives up and walks away at that decision. At 0 a greeting a decision late returns about what one now does.
-    ignored_leave_p: float = 0.0
+    #: gives up and walks away at that decision (visible in the next frames). It was 0 until 2026-12-22: a greeting
+    #: a decision late then returned about what one now did (30-step gain of the labelled look or wave 0.071,
+    #: now 0.204).
+    ignored_leave_p: float = 0.3
     #: Decisions for which, after a misplaced look or wave, the robot looks odd: people keep clear of it (nobody new
-    #: arrives) and no passer-by comes over on their own. The cost is hidden from the next frames.
+    #: arrives) and no passer-by comes over on their own. The cost is hidden from the next frames; measured, not
+    #: adopted (0): beside the two above it empties the world (always-wait 0.61-0.63, above calibration's 0.6).
     misplaced_deters_steps: int = 0
     #: A diagnostic variant, not the paper's world: everyone wears the same shades (`people.ALIKE_SHADES`), so an
     #: offered hand has the same grey contrast against its torso for everyone. The people are drawn as before
