@@ -105,3 +105,15 @@ def test_by_rule_by_hand():
     # preference: (0.5 - 0.4) and (0.3 - 0.6), their mean
     assert r["label_preference"] == pytest.approx(-0.1)
     assert by_rule(days)["1"]["right"] is None and by_rule(days)["1"]["label_preference"] is None
+
+
+def test_training_worlds_never_meet_the_test_and_live_walks():
+    """Runs 0-2 keep the seeds every figure in the README was measured on; later runs move past calibration's
+    held-out blocks (900,000 + 1,000 * seed), where the test walk (16 worlds) and the live walk (4) are."""
+    from mdarqn_cli.envs.sim.calibrate import held_out_seeds
+    from mdarqn_cli.evaluation.reward_probe import LIVE_SEED_SET, train_seeds
+
+    assert train_seeds(1, 2)[:2] == [702_000, 702_001]
+    training = {x for run in range(30) for day in range(1, 15) for x in train_seeds(run, day)}
+    held = {x for seed in range(50) for x in held_out_seeds(16, seed) + held_out_seeds(4, LIVE_SEED_SET + 10 * seed)}
+    assert not training & held

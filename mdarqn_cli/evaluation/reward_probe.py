@@ -49,14 +49,22 @@ from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS, WAIT
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
 DETAILS: tuple[str, ...] = ("rule", "cues")
-#: Training worlds of run k start at TRAIN_BASE + 100_000 * k (clear of campaigns' and calibration's seeds).
+#: Training worlds of runs 0-2 start at TRAIN_BASE + 100_000 * run, later runs' at FAR_BASE + 100_000 * (run - 3):
+#: clear of calibration's held-out blocks (900,000 + 1,000 * seed), where the test and live walks are.
 TRAIN_BASE = 600_000
+FAR_BASE = 10_000_000
 #: Live worlds: calibration's held-out block for its run 7 (the test walk uses the probe's `seed`).
 LIVE_SEED_SET = 7
 #: The test walk's behaviour draws its actions from this generator seed (plus the probe's seed).
 TEST_BEHAVIOUR_SEED = 5
 
 State = tuple[int, ...]
+
+
+def train_seeds(run: int, day: int) -> list[int]:
+    """The world seeds of run `run`'s collection on `day` (a new scene every `collect.episode_steps`)."""
+    base = TRAIN_BASE + 100_000 * run if run < 3 else FAR_BASE + 100_000 * (run - 3)
+    return [base + 1000 * day + k for k in range(1000)]
 
 
 def perceived_state(info: dict, detail: str = "rule") -> State:
@@ -159,7 +167,7 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
                 return greedy_action(frozen.get(perceived_state(info, detail), np.zeros(N_ACTIONS)), rng)
 
             n = cfg.steps_on(day)
-            seeds = [TRAIN_BASE + 100_000 * run + 1000 * day + k for k in range(1000)]
+            seeds = train_seeds(run, day)
             hands = [0, 0]
             for info, a, r, nxt in walk(env, seeds, n, episode, choose):
                 memory.append((perceived_state(info, detail), a, r, perceived_state(nxt, detail)))
