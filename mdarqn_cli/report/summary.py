@@ -176,7 +176,8 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     return (f"Not learned at this scale: {against}" + "".join(f"; {d}" for d in detail)
             + f". Learning here means {LEARNED_MARGIN:+.2f} over the best constant action and "
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
-            "tells its states apart.")
+            "tells its states apart, and `mdarqn env reward-probe` with this campaign's config what a learner that "
+            "sees perfectly reaches under its protocol.")
 
 
 def handshake_cue(run: RunData) -> str | None:
