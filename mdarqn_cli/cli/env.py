@@ -378,8 +378,9 @@ def reward_probe(
     """Can the world's rewards teach its labels? Runs the config's campaign protocol (collect, memory, one
     Bellman backup per target copy, evaluate) with a learner that sees exactly what the volunteers' oracle
     reads and fits its targets exactly (a table, no network), and prints each day's accuracy, TPR, FPR and
-    live handshake ratio beside the best constant action. Below the campaign's targets here, no network can
-    reach them: what is lost is lost to what the rewards say. A few minutes; no rendering."""
+    live handshake ratio beside the best constant action, and the last day rule by rule. What it loses, it
+    loses to what the rewards say: a network that sees no more than the oracle's rules would lose it too. A few
+    minutes; no rendering."""
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.reward_probe import DETAILS
     from mdarqn_cli.evaluation.reward_probe import reward_probe as run

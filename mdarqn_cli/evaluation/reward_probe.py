@@ -3,8 +3,10 @@
 `env probe` asks whether the network can *see* the labels (supervised, on the oracle's answers). This asks
 the other half of whether a campaign can reach Table I: whether the paper's reward (section V-C: +1 for a
 handshake taken, -penalty for one refused, 0 otherwise), collected and learnt as the campaign's protocol
-does (section V-D), makes the labelled action the one with the highest value. A learner that fails here
-fails with any network, because nothing it could see would help it.
+does (section V-D), makes the labelled action the one with the highest value. Where it fails, a network
+that sees what the rules read fails too; the frames show more than the rule (`detail="cues"` adds some of
+it), but where nothing the robot does changes the next frames (calibration's reward ties) no learner that
+bootstraps from them can do better than a tie.
 
 The learner perceives exactly what the volunteers' oracle reads (`envs/sim/task.py`): the number of the
 rule that decides the state (1 a hand held out ... 6 nobody to engage), and with `detail="cues"` also
