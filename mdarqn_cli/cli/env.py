@@ -402,7 +402,7 @@ def reward_probe(
                f"{report['test_steps']} held-out test steps")
     typer.echo(f"constant actions: wait {_v(c['wait'])}, look {_v(c['look'])}, wave {_v(c['wave'])}, handshake "
                f"{_v(c['handshake'])}; ceiling {_v(report['ceiling_accuracy'])}")
-    typer.echo(f"{'day':>4}{'acc':>7}{'range':>13}{'TPR':>7}{'FPR':>7}{'live':>7}   greedy W/L/V/S (run 1)")
+    typer.echo(f"{'day':>4}{'acc':>7}{'range':>13}{'TPR':>7}{'FPR':>7}{'live':>7}   greedy W/L/H/S (run 1)")
     for d in report["days"]:
         rng = d["accuracy_range"]
         typer.echo(f"{d['day']:>4}{_v(d['accuracy']):>7}{_v(rng[0]) + '-' + _v(rng[1]):>13}{_v(d['tpr']):>7}"
@@ -410,7 +410,7 @@ def reward_probe(
                    + "/".join(map(str, d["per_run"][0]["greedy_actions"])))
     typer.echo(f"day {report['days'][-1]['day']} by rule (greedy summed over runs; label preference: max Q of the "
                "label minus max Q of the rest)")
-    typer.echo(f"{'rule':<22}{'steps':>6}{'right':>7}{'preference':>12}   greedy W/L/V/S")
+    typer.echo(f"{'rule':<22}{'steps':>6}{'right':>7}{'preference':>12}   greedy W/L/H/S")
     for k, r in report["last_by_rule"].items():
         if r["test_steps"]:
             typer.echo(f"{k + ' ' + r['name']:<22}{r['test_steps']:>6}{_v(r['right']):>7}"

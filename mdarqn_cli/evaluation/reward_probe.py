@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action
-from mdarqn_cli.constants import HANDSHAKE, N_ACTIONS, WAIT
+from mdarqn_cli.constants import ACTIONS, HANDSHAKE, N_ACTIONS, WAIT
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
 DETAILS: tuple[str, ...] = ("rule", "cues")
@@ -210,7 +210,8 @@ def by_rule(last_days: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Where the accuracy of a day is lost, rule by rule, over runs: the test steps the rule decides (per run), the
     share where the greedy action is acceptable, the greedy actions summed over runs, and the mean over runs of
     the rewards' preference for the label: max Q over the rule's acceptable actions minus max Q over the others
-    (> 0: the rewards teach the label; about 0: a tie the learner breaks by noise)."""
+    (> 0: the rewards teach the label; about 0: a tie the learner breaks by noise). The preference needs a state
+    per rule (`detail="rule"`, whose `q_by_rule` it reads); with "cues" it is None wherever a rule has several."""
     from mdarqn_cli.envs.sim.task import RULE_NAMES, RULES
 
     out: dict[str, dict[str, Any]] = {}
@@ -259,19 +260,18 @@ def reward_probe(cfg: Any, *, runs: int = 1, seed: int = 0, detail: str = "rule"
                     b.advance(per_run)
     days = []
     for d in range(cfg.days):
-        per_run = [r["days"][d] for r in reports]
+        at_day = [r["days"][d] for r in reports]
         row: dict[str, Any] = {"day": d + 1}
         for key in ("accuracy", "tpr", "fpr", "live_ratio"):
-            vals = [p[key] for p in per_run if p[key] is not None]
+            vals = [p[key] for p in at_day if p[key] is not None]
             row[key] = float(np.mean(vals)) if vals else None
             row[f"{key}_range"] = [float(min(vals)), float(max(vals))] if vals else None
-        row["per_run"] = per_run
+        row["per_run"] = at_day
         days.append(row)
     constants = reports[0]["constants"]
-    names = ("wait", "look", "wave", "handshake")
     return {"days": days, "last": {k: days[-1][k] for k in ("accuracy", "tpr", "fpr", "live_ratio")},
             "last_by_rule": by_rule([r["days"][-1] for r in reports]),
-            "constant": {names[k]: v for k, v in constants.items()},
+            "constant": {ACTIONS[k]: v for k, v in constants.items()},
             "best_constant_accuracy": max(constants.values()), "ceiling_accuracy": 1.0,
             "runs": runs, "detail": detail, "backups_per_day": backups_per_day(cfg),
             "failure_penalty": cfg.reward.failure_penalty, "gamma": cfg.learn.gamma,
