@@ -84,6 +84,12 @@ class LearnConfig:
     #: named deviation (issue 11; the authors' offline learning code synced every 2,400 of 48,000 updates):
     #: also copy it every N updates within the day.
     target_sync_every: int = 0
+    #: 0: the paper's reward (V-C: 0 for wait, look and wave). c > 0: a named deviation (issue 11, README "A gesture
+    #: is not free"): the learner charges itself c for every look and wave it learns from, y = r - c + gamma max
+    #: Q_target(s', a') (eq. 1); the world's reward, and every reward a report counts, stay the paper's. Where
+    #: nothing the robot does changes the next frames (nobody to engage), the paper's reward ties waiting with a
+    #: gesture and noise breaks the tie; the cost breaks it toward waiting, the label there.
+    gesture_cost: float = 0.0
 
 
 @dataclass
@@ -310,6 +316,7 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
          "policy: expected 0 <= epsilon_end <= epsilon_start <= 1")
     need(cfg.policy.anneal_steps >= 1, "policy.anneal_steps: expected >= 1")
     need(cfg.reward.failure_penalty >= 0, "reward.failure_penalty: expected >= 0")
+    need(0 <= cfg.learn.gesture_cost <= 1, "learn.gesture_cost: expected 0 to 1")
     for axis in ("x_thresholds", "y_thresholds"):
         t = getattr(cfg.steering, axis)
         need(len(t) == 4 and all(a < b for a, b in zip([0.0, *t], [*t, 198.0], strict=True)),

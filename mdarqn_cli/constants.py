@@ -5,6 +5,8 @@ from __future__ import annotations
 #: The four social actions, in the order of the network's outputs and the logs (paper V-A).
 ACTIONS: tuple[str, ...] = ("wait", "look", "wave", "handshake")
 WAIT, LOOK, WAVE, HANDSHAKE = 0, 1, 2, 3
+#: The actions `learn.gesture_cost` charges (a named deviation; `agent.learner.learning_reward`).
+GESTURES: tuple[int, ...] = (LOOK, WAVE)
 #: The paper's letters for them (Fig. 3): W wait, L look, H wave (hand), S handshake (shake).
 ACTION_LETTERS: tuple[str, ...] = ("W", "L", "H", "S")
 ACTION_LEGEND = "W = wait, L = look towards the human, H = wave hand, S = handshake (the paper's letters)"

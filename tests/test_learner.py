@@ -415,3 +415,36 @@ def test_gate_saturation_and_feature_scale_by_hand():
     with torch.no_grad():
         net.lstm.gates.bias.fill_(-3.9)  # inside +-4: nothing saturated
         assert float(net(torch.rand(2, 8, 198, 198)).gate_saturation) == 0.0
+
+
+def test_gesture_cost_charges_looks_and_waves_by_hand():
+    """`learn.gesture_cost` c (a named deviation): eq. 1's r is the paper's reward less c for a look or a wave.
+    BiasQ at Q = 0 everywhere over 2 time steps, gamma 0, one sample of each action with the world's rewards
+    0, 0, 0, 1 and c = 0.25: y = 0, -0.25, -0.25, 1, so the deltas are 0, 0.25, 0.25, -1 and the summed Huber
+    loss is 2 x (0 + 0.03125 + 0.03125 + 0.5) = 1.125, against 2 x 0.5 = 1.0 for the paper's reward; the
+    gradient on b[t, look] is 0.25 per step (clamped at 5, untouched)."""
+    from mdarqn_cli.agent.learner import learning_reward
+    from mdarqn_cli.config import ConfigError, resolve
+    from mdarqn_cli.protocol.stages.common import build_agent
+    from mdarqn_cli.protocol.stages.learn import config_slice
+
+    r = torch.tensor([0.0, 0.0, 0.0, -1.0, 1.0])
+    a = torch.tensor([0, 1, 2, 3, 3])
+    torch.testing.assert_close(learning_reward(r, a, 0.25), torch.tensor([0.0, -0.25, -0.25, -1.0, 1.0]))
+    assert learning_reward(r, a, 0.0) is r
+    zeros = [[0.0] * 4, [0.0] * 4]
+    charged = StreamLearner(BiasQ(zeros), lr=LR, gamma=0.0, gesture_cost=0.25)
+    paper = StreamLearner(BiasQ(zeros), lr=LR, gamma=0.0)
+    assert charged.update(batch([0, 1, 2, 3], [0.0, 0.0, 0.0, 1.0]))["td_loss"] == pytest.approx(1.125)
+    assert paper.update(batch([0, 1, 2, 3], [0.0, 0.0, 0.0, 1.0]))["td_loss"] == pytest.approx(1.0)
+    # b[t, look] moved by one RMSProp step on dw = 0.25 (down: Q is above its target -0.25)
+    assert float(charged.online.b.detach()[0, 1]) == pytest.approx(rmsprop_first_step(0.0, 0.25), abs=1e-7)
+    assert float(paper.online.b.detach()[0, 1]) == 0.0
+    # the campaign's key reaches both streams' learners, changes the learn stage's fingerprint only when set,
+    # and is validated
+    agent = build_agent(resolve(None, overrides=["learn.gesture_cost=0.03", "precision=fp32"]))
+    assert {m: lr.gesture_cost for m, lr in agent.learners.items()} == {"gray": 0.03, "depth": 0.03}
+    assert "gesture_cost" not in config_slice(resolve(None), 1)["learn"]  # campaigns before the key
+    assert config_slice(resolve(None, overrides=["learn.gesture_cost=0.03"]), 1)["learn"]["gesture_cost"] == 0.03
+    with pytest.raises(ConfigError, match="learn.gesture_cost"):
+        resolve(None, overrides=["learn.gesture_cost=-0.1"])

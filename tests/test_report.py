@@ -555,6 +555,7 @@ def test_the_summary_names_every_deviation_of_paper_sim():
     assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam"]
     assert paper_setting_differences(run("paper", "agent.loss_steps=last")) == ["loss on step 8 only"]
     assert paper_setting_differences(run("paper", "learn.target_sync_every=40")) == ["target copied every 40 updates"]
+    assert paper_setting_differences(run("paper", "learn.gesture_cost=0.03")) == ["gestures cost the learner 0.03"]
     assert paper_setting_differences(run("paper", "augment.mirror=false")) == ["augmentation without the mirror"]
     assert paper_setting_differences(run("paper", "augment.max_shift=10")) == ["crops within 10 px of the centre"]
     # without augmentation (an ablation, named elsewhere) there are no crops to keep near the centre

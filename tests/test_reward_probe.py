@@ -117,3 +117,18 @@ def test_training_worlds_never_meet_the_test_and_live_walks():
     training = {x for run in range(30) for day in range(1, 15) for x in train_seeds(run, day)}
     held = {x for seed in range(50) for x in held_out_seeds(16, seed) + held_out_seeds(4, LIVE_SEED_SET + 10 * seed)}
     assert not training & held
+
+
+def test_a_gesture_cost_breaks_the_empty_scenes_tie_toward_waiting():
+    """`learn.gesture_cost` c: with gamma 0 a day's value is the mean charged reward, so with nobody in reach
+    (rule 6) Q = 0 for waiting, exactly -c for a look or a wave, -penalty for a hand; the greedy action there is
+    waiting on every test step, where without the cost the three zeros tie."""
+    cost = 0.04
+    cfg = resolve("smoke", overrides=["learn.gamma=0", "days=2", "collect.steps_per_day=[400]",
+                                      "collect.episode_steps=25", "learn.replay_capacity=800",
+                                      "evaluate.test_steps=120", "evaluate.live_steps=40",
+                                      f"learn.gesture_cost={cost}"])
+    last = run_once(cfg)["days"][-1]
+    q6 = last["q_by_rule"]["6"]
+    assert q6 == pytest.approx([0.0, -cost, -cost, -cfg.reward.failure_penalty])
+    assert last["greedy_by_rule"]["6"][0] == sum(last["greedy_by_rule"]["6"]) > 0

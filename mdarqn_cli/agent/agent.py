@@ -55,7 +55,7 @@ class DualStreamAgent:
                  streams: tuple[str, ...] | list[str] = MODALITIES, fusion: str = "sum",
                  q_head_relu: bool = True, loss_steps: str = "all", lr: float = 2.5e-4, gamma: float = 0.99,
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
-                 rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop",
+                 rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop", gesture_cost: float = 0.0,
                  feature_norm: bool = False, input_norm: bool = False, fusion_weights: str = "equal") -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
@@ -70,6 +70,8 @@ class DualStreamAgent:
                            rms_decay=float(rms_decay), rms_eps=float(rms_eps), grad_clip=float(grad_clip))
         if optimizer != "rmsprop":  # the paper's optimiser leaves the metadata as it always was
             self.config["optimizer"] = optimizer
+        if gesture_cost:  # likewise the paper's reward
+            self.config["gesture_cost"] = float(gesture_cost)
         if feature_norm:  # likewise the paper's network
             self.config["feature_norm"] = True
         if input_norm:
@@ -92,7 +94,8 @@ class DualStreamAgent:
                                   input_norm=input_norm_for(stream, input_norm))
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
-                                                  rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer)
+                                                  rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer,
+                                                  gesture_cost=gesture_cost)
 
     # --- acting and evaluation -------------------------------------------------------------------------
 

@@ -3,6 +3,7 @@
 Per minibatch of (s, a, r, s'):
 
     y_t   = r + gamma * max_a' Q_target,t(s', a')          (target network, same time step t, no grad)
+            (r - gesture_cost for a look or a wave: the named deviation `learn.gesture_cost`, `learning_reward`)
     loss  = sum over batch and steps t of Huber_1(Q_t(s, a) - y_t)
     grads clamped element-wise to [-5, 5], then one centred RMSProp step (DQNRMSprop), or, as the named
     deviation `optimizer: adam` (issue 11; the authors' later SocialDQN used Adam 2.5e-4), one Adam step
@@ -26,9 +27,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mdarqn_cli.constants import GESTURES
+
 LOSS_STEPS: tuple[str, ...] = ("all", "last")
 OPTIMIZERS: tuple[str, ...] = ("rmsprop", "adam")
 PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
+
+
+def learning_reward(r: torch.Tensor, a: torch.Tensor, gesture_cost: float = 0.0) -> torch.Tensor:
+    """The r of eq. 1 as the learner uses it: the paper's reward (V-C), less `gesture_cost` where a [B] is a
+    look or a wave (`learn.gesture_cost`, a named deviation; 0, the paper's, returns r as it is)."""
+    if not gesture_cost:
+        return r
+    gesture = (a.unsqueeze(-1) == torch.tensor(GESTURES, device=a.device)).any(-1)
+    return r - float(gesture_cost) * gesture.to(r.dtype)
 
 
 class TwoBufferOptimizer(torch.optim.Optimizer):
@@ -157,7 +169,8 @@ class StreamLearner:
 
     def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
                  grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu",
-                 rms_decay: float = 0.95, rms_eps: float = 0.01, optimizer: str = "rmsprop") -> None:
+                 rms_decay: float = 0.95, rms_eps: float = 0.01, optimizer: str = "rmsprop",
+                 gesture_cost: float = 0.0) -> None:
         if loss_steps not in LOSS_STEPS:
             raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
         if precision not in PRECISIONS:
@@ -171,6 +184,7 @@ class StreamLearner:
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.gamma = float(gamma)
+        self.gesture_cost = float(gesture_cost)
         self.loss_steps = loss_steps
         self.grad_clip = float(grad_clip)
         self.precision = precision
@@ -209,7 +223,8 @@ class StreamLearner:
         return r.float().unsqueeze(1) + self.gamma * q_next_max.to(self.device, torch.float32)
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        """One minibatch update; batch: "s", "s_next" float [B, 8, 198, 198], "a" int64 [B], "r" float [B].
+        """One minibatch update; batch: "s", "s_next" float [B, 8, 198, 198], "a" int64 [B], "r" float [B] (the
+        world's reward; `learning_reward` charges the gesture cost, if any).
 
         Instead of "s_next" the batch may carry "q_next_max" [B, T]: `target_max_q` of the same s', computed
         earlier with the same target weights (the learn stage's per-experience cache). With gamma = 0
@@ -221,7 +236,7 @@ class StreamLearner:
         """
         s = batch["s"].to(self.device)
         a = batch["a"].to(self.device, torch.int64)
-        r = batch["r"].to(self.device, torch.float32)
+        r = learning_reward(batch["r"].to(self.device, torch.float32), a, self.gesture_cost)
         self.online.train()
         with self.autocast():
             out = self.online(s)

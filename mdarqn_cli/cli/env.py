@@ -357,7 +357,8 @@ def dqn_probe(
 def reward_probe(
     config: str = typer.Option("paper-sim", "--config", "-c", metavar="CONFIG",
                                help="Campaign config (file or built-in name) whose protocol to follow: days, steps "
-                                    "a day, epsilon, replay capacity, gamma, failure penalty, target copies."),
+                                    "a day, epsilon, replay capacity, gamma, failure penalty, gesture cost, target "
+                                    "copies."),
     overrides: list[str] = typer.Option([], "--set", metavar="KEY=VALUE",
                                         help="Override a config key, e.g. --set reward.failure_penalty=0.5 or a "
                                              "world variant --set env.sim.put_off_steps=8 (repeatable)."),

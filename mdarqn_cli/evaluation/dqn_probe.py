@@ -125,7 +125,8 @@ def _learn(cfg: Any, train: ProbeData, test: ProbeData, rewards: np.ndarray, *, 
                           feature_norm=cfg.agent.feature_norm, input_norm=input_norm_for(stream, cfg.agent.input_norm))
     lc = cfg.learn
     learner = StreamLearner(net, lr=lc.lr, gamma=0.0, loss_steps=cfg.agent.loss_steps, grad_clip=lc.grad_clip,
-                            precision=precision, rms_decay=lc.rms_decay, rms_eps=lc.rms_eps, optimizer=lc.optimizer)
+                            precision=precision, rms_decay=lc.rms_decay, rms_eps=lc.rms_eps, optimizer=lc.optimizer,
+                            gesture_cost=lc.gesture_cost)
     plan = training_plan(cfg, len(train.best), crops)
     curve: list[dict[str, Any]] = []
     for k in range(1, updates + 1):

@@ -21,7 +21,8 @@ config:
   moves as the campaign's stimulus steering does (paper V-B);
 - keep the last `learn.replay_capacity` experiences;
 - fitted Q iteration (eq. 1 with the target fixed between copies): Q(s, a) = the mean over the memory's
-  experiences (s, a, r, s') of r + gamma * max_a' Q_target(s', a'). One copy a day, the paper's
+  experiences (s, a, r, s') of r + gamma * max_a' Q_target(s', a'), r less `learn.gesture_cost` for a look or a
+  wave as the campaign's learner charges it (`agent.learner.learning_reward`). One copy a day, the paper's
   update_target stage: one backup a day; with `learn.target_sync_every` N > 0 one backup per N of the day's
   `passes * mini_buffer / minibatch` updates;
 - evaluate the greedy policy on a held-out test walk under the test set's uniform behaviour policy
@@ -47,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action
-from mdarqn_cli.constants import ACTIONS, HANDSHAKE, N_ACTIONS, WAIT
+from mdarqn_cli.constants import ACTIONS, GESTURES, HANDSHAKE, N_ACTIONS, WAIT
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
 DETAILS: tuple[str, ...] = ("rule", "cues")
@@ -147,6 +148,7 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
     rng = np.random.default_rng([TRAIN_BASE, run, seed])
     behaviour = np.random.default_rng([TEST_BEHAVIOUR_SEED, seed])
     n_test = int(test_steps or cfg.evaluate.test_steps)
+    cost = float(cfg.learn.gesture_cost)
     try:
         test = [(perceived_state(i, detail), list(i["oracle"]["acceptable"]), int(i["rule"]))
                 for i, _, _, _ in walk(env, held_out_seeds(16, seed), n_test, episode,
@@ -172,7 +174,8 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
             seeds = train_seeds(run, day)
             hands = [0, 0]
             for info, a, r, nxt in walk(env, seeds, n, episode, choose):
-                memory.append((perceived_state(info, detail), a, r, perceived_state(nxt, detail)))
+                memory.append((perceived_state(info, detail), a, r - cost * (a in GESTURES),
+                               perceived_state(nxt, detail)))
                 if a == HANDSHAKE:
                     hands[0] += 1
                     hands[1] += r > 0
@@ -274,6 +277,7 @@ def reward_probe(cfg: Any, *, runs: int = 1, seed: int = 0, detail: str = "rule"
             "constant": {ACTIONS[k]: v for k, v in constants.items()},
             "best_constant_accuracy": max(constants.values()), "ceiling_accuracy": 1.0,
             "runs": runs, "detail": detail, "backups_per_day": backups_per_day(cfg),
-            "failure_penalty": cfg.reward.failure_penalty, "gamma": cfg.learn.gamma,
+            "failure_penalty": cfg.reward.failure_penalty, "gesture_cost": cfg.learn.gesture_cost,
+            "gamma": cfg.learn.gamma,
             "replay_capacity": cfg.learn.replay_capacity, "days_run": cfg.days,
             "test_steps": reports[0]["test_steps"], "seconds": round(time.monotonic() - t0, 1)}

@@ -50,6 +50,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"crops within {run.get('augment.max_shift')} px of the centre")
     if run.get("learn.target_sync_every", 0):
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
+    if run.get("learn.gesture_cost", 0):
+        out.append(f"gestures cost the learner {run.get('learn.gesture_cost'):g}")
     if run.get("agent.feature_norm", False):
         out.append("trunk features layer-normalised")
     if run.get("agent.input_norm", False):

@@ -56,6 +56,7 @@ def build_agent(cfg: CampaignConfig):
                            precision=resolved_precision(cfg), seed=int_seed_for(cfg.seed, 0, "init"),
                            rms_decay=cfg.learn.rms_decay, rms_eps=cfg.learn.rms_eps,
                            grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer,
+                           gesture_cost=cfg.learn.gesture_cost,
                            feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
                            fusion_weights=cfg.agent.fusion_weights)
 

@@ -58,6 +58,8 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
         del learn["optimizer"]
     if learn["target_sync_every"] == 0:  # likewise the paper's once-a-day sync
         del learn["target_sync_every"]
+    if learn["gesture_cost"] == 0:  # and the paper's reward
+        del learn["gesture_cost"]
     return {**agent_slice(cfg), "learn": learn, "memory_days": memory_days(cfg, day)}
 
 
