@@ -32,6 +32,21 @@ def test_fitted_q_by_hand():
     assert target[(1,)].tolist() == [0.0, 0.0, 0.0, 2.0]  # the target itself is left alone
 
 
+def test_fitted_q_standard_errors_by_hand():
+    from mdarqn_cli.evaluation.reward_probe import fitted_q_with_se
+
+    # Q(1, S): targets 1 and -1 (gamma 0): mean 0, sample sd sqrt(2), se sqrt(2) / sqrt(2) = 1.
+    # Q(6, W): targets 0, 0.5, 1 (0 + 1 x the target's max of 0, 0.5, 1 at the successors): mean 0.5,
+    # sample sd 0.5, se 0.5 / sqrt(3). Q(2, L): one target, no standard error (NaN).
+    target = {(7,): np.array([0.5, 0.0, 0.0, 0.0]), (8,): np.array([0.0, 1.0, 0.0, 0.0])}
+    memory = [((1,), 3, 1.0, (9,)), ((1,), 3, -1.0, (9,)), ((6,), 0, 0.0, (9,)), ((6,), 0, 0.0, (7,)),
+              ((6,), 0, 0.0, (8,)), ((2,), 1, 0.0, (9,))]
+    q, se = fitted_q_with_se(memory, target, gamma=1.0)
+    assert q[(1,)][3] == 0.0 and se[(1,)][3] == pytest.approx(1.0)
+    assert q[(6,)][0] == pytest.approx(0.5) and se[(6,)][0] == pytest.approx(0.5 / np.sqrt(3))
+    assert np.isnan(se[(2,)][1]) and np.isnan(se[(6,)][1])  # one target; none
+
+
 def test_backups_follow_the_target_copies():
     paper = resolve("paper")
     assert backups_per_day(paper) == 1  # the update_target stage, once a day
@@ -104,6 +119,11 @@ def test_by_rule_by_hand():
     assert r["greedy_actions"] == [3, 0, 3, 0] and r["right"] == 0.5 and r["test_steps"] == 3
     # preference: (0.5 - 0.4) and (0.3 - 0.6), their mean
     assert r["label_preference"] == pytest.approx(-0.1)
+    assert r["preference_se"] is None  # these days carry no standard errors
+    # with them: the lead's error is the root of the squared errors of wait's and the best other action's values
+    days[0]["q_se_by_rule"] = {"6": [0.03, 0.5, 0.04, 0.9]}
+    days[1]["q_se_by_rule"] = {"6": [0.06, 0.5, 0.08, 0.9]}
+    assert by_rule(days)["6"]["preference_se"] == pytest.approx((0.05 + 0.1) / 2)
     assert by_rule(days)["1"]["right"] is None and by_rule(days)["1"]["label_preference"] is None
 
 

@@ -410,13 +410,15 @@ def reward_probe(
                    f"{_v(d['fpr']):>7}{_v(d['live_ratio']) if d['live_ratio'] is not None else '-':>7}   "
                    + "/".join(map(str, d["per_run"][0]["greedy_actions"])))
     typer.echo(f"day {report['days'][-1]['day']} by rule (greedy summed over runs; label preference: max Q of the "
-               "label minus max Q of the rest)")
-    typer.echo(f"{'rule':<22}{'steps':>6}{'right':>7}{'preference':>12}   greedy W/L/H/S")
+               "label minus max Q of the rest, +- its standard error from the day's targets: within about twice "
+               "it, the day's sample decides)")
+    typer.echo(f"{'rule':<22}{'steps':>6}{'right':>7}{'preference':>12}{'+-':>8}   greedy W/L/H/S")
     for k, r in report["last_by_rule"].items():
         if r["test_steps"]:
+            se = r.get("preference_se")
             typer.echo(f"{k + ' ' + r['name']:<22}{r['test_steps']:>6}{_v(r['right']):>7}"
-                       f"{_v(r['label_preference']) if r['label_preference'] is not None else '-':>12}   "
-                       + "/".join(map(str, r["greedy_actions"])))
+                       f"{_v(r['label_preference']) if r['label_preference'] is not None else '-':>12}"
+                       f"{_v(se) if se is not None else '-':>8}   " + "/".join(map(str, r["greedy_actions"])))
     typer.echo(f"{time.monotonic() - t0:.0f} s")
 
 

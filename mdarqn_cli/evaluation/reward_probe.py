@@ -88,17 +88,30 @@ def fitted_q(memory: list[tuple[State, int, float, State]], target: dict[State, 
     """One backup of fitted Q iteration: Q(s, a) = mean over the memory's (s, a, r, s') of
     r + gamma * max_a' target(s', a') (0 for a state the target has never seen). Pairs (s, a) absent from
     the memory keep the target's value (0 for a new state)."""
-    sums: dict[tuple[State, int], list[float]] = defaultdict(lambda: [0.0, 0.0])
+    return fitted_q_with_se(memory, target, gamma)[0]
+
+
+def fitted_q_with_se(memory: list[tuple[State, int, float, State]], target: dict[State, np.ndarray],
+                     gamma: float) -> tuple[dict[State, np.ndarray], dict[State, np.ndarray]]:
+    """`fitted_q`, and each value's standard error: the sample standard deviation of its targets y over the
+    square root of their number (NaN where the memory holds fewer than two). A lead of one action over another
+    smaller than about twice the root of their squared errors is a tie that the day's sample breaks."""
+    sums: dict[tuple[State, int], list[float]] = defaultdict(lambda: [0.0, 0.0, 0.0])
     for s, a, r, s2 in memory:
         nxt = target.get(s2)
         y = r + gamma * (float(nxt.max()) if nxt is not None else 0.0)
         acc = sums[(s, a)]
         acc[0] += y
         acc[1] += 1.0
+        acc[2] += y * y
     q = {s: v.copy() for s, v in target.items()}
-    for (s, a), (total, n) in sums.items():
-        q.setdefault(s, np.zeros(N_ACTIONS))[a] = total / n
-    return q
+    se = {s: np.full(N_ACTIONS, np.nan) for s in target}
+    for (s, a), (total, n, squares) in sums.items():
+        mean = total / n
+        q.setdefault(s, np.zeros(N_ACTIONS))[a] = mean
+        var = max(squares / n - mean * mean, 0.0) * n / (n - 1) if n > 1 else float("nan")
+        se.setdefault(s, np.full(N_ACTIONS, np.nan))[a] = math.sqrt(var / n) if n > 1 else float("nan")
+    return q, se
 
 
 def backups_per_day(cfg: Any) -> int:
@@ -181,7 +194,7 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
                     hands[1] += r > 0
             memory = memory[-int(cfg.learn.replay_capacity):]
             for _ in range(backups_per_day(cfg)):
-                q = fitted_q(memory, q, float(cfg.learn.gamma))
+                q, se = fitted_q_with_se(memory, q, float(cfg.learn.gamma))
             greedy = {s: greedy_action(v, rng) for s, v in q.items()}
             chosen = [greedy.get(s, WAIT) for s, _, _ in test]
             live = [0, 0]
@@ -198,6 +211,8 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
                          "greedy_by_rule": dict(sorted(by_rule.items())),
                          "q_by_rule": {str(s[0]): [round(float(x), 4) for x in v] for s, v in sorted(q.items())
                                        if len(s) == 1},
+                         "q_se_by_rule": {str(s[0]): [None if math.isnan(x) else round(float(x), 4) for x in v]
+                                          for s, v in sorted(se.items()) if len(s) == 1},
                          "live_offered": live[0], "live_taken": live[1],
                          "live_ratio": live[1] / live[0] if live[0] else None,
                          "collected_offered": hands[0], "collected_taken": hands[1]})
@@ -213,28 +228,34 @@ def by_rule(last_days: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Where the accuracy of a day is lost, rule by rule, over runs: the test steps the rule decides (per run), the
     share where the greedy action is acceptable, the greedy actions summed over runs, and the mean over runs of
     the rewards' preference for the label: max Q over the rule's acceptable actions minus max Q over the others
-    (> 0: the rewards teach the label; about 0: a tie the learner breaks by noise). The preference needs a state
-    per rule (`detail="rule"`, whose `q_by_rule` it reads); with "cues" it is None wherever a rule has several."""
+    (> 0: the rewards teach the label; about 0: a tie the learner breaks by noise), and the mean over runs of
+    that lead's standard error (`preference_se`: the root of the two values' squared errors, `fitted_q_with_se`;
+    None where a value rests on fewer than two targets). The preference needs a state per rule (`detail="rule"`,
+    whose `q_by_rule` it reads); with "cues" it is None wherever a rule has several."""
     from mdarqn_cli.envs.sim.task import RULE_NAMES, RULES
 
     out: dict[str, dict[str, Any]] = {}
     for rule, spec in RULES.items():
         key = str(rule)
         counts = np.zeros(N_ACTIONS, dtype=np.int64)
-        prefs = []
+        prefs, errors = [], []
         for d in last_days:
             counts += np.asarray(d["greedy_by_rule"].get(key, [0] * N_ACTIONS))
             q = d["q_by_rule"].get(key)
             if q is not None:
-                good = [q[a] for a in spec["acceptable"]]
-                bad = [q[a] for a in range(N_ACTIONS) if a not in spec["acceptable"]]
-                prefs.append(max(good) - max(bad))
+                good = max(spec["acceptable"], key=lambda a: q[a])
+                bad = max((a for a in range(N_ACTIONS) if a not in spec["acceptable"]), key=lambda a: q[a])
+                prefs.append(q[good] - q[bad])
+                se = d.get("q_se_by_rule", {}).get(key)
+                if se is not None and se[good] is not None and se[bad] is not None:
+                    errors.append(math.hypot(se[good], se[bad]))
         n = int(counts.sum())
         out[key] = {"name": RULE_NAMES[rule], "acceptable": list(spec["acceptable"]),
                     "test_steps": n // max(len(last_days), 1),
                     "right": float(counts[spec["acceptable"]].sum() / n) if n else None,
                     "greedy_actions": counts.tolist(),
-                    "label_preference": float(np.mean(prefs)) if prefs else None}
+                    "label_preference": float(np.mean(prefs)) if prefs else None,
+                    "preference_se": float(np.mean(errors)) if errors and len(errors) == len(prefs) else None}
     return out
 
 
