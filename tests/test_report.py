@@ -543,7 +543,7 @@ def test_table1_paper_columns_carry_the_whole_of_table1(tmp_path):
 
 
 def test_the_summary_names_every_deviation_of_paper_sim():
-    """experiments/paper-sim.yaml departs from the paper two ways; the summary says each, paper.yaml none."""
+    """experiments/paper-sim.yaml departs from the paper four ways; the summary says each, paper.yaml none."""
     from mdarqn_cli.config import resolve
     from mdarqn_cli.report.rundata import RunData
     from mdarqn_cli.report.summary import paper_setting_differences
@@ -552,10 +552,15 @@ def test_the_summary_names_every_deviation_of_paper_sim():
         return RunData(root=Path(name), config=resolve(name, overrides=list(sets)).to_dict(), days=[])
 
     assert paper_setting_differences(run("paper")) == []
-    assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam"]
+    assert paper_setting_differences(run("paper-sim")) == ["penalty 1", "optimizer adam",
+                                                           "a replay memory of 14,000 experiences",
+                                                           "gestures cost the learner 0.02"]
     assert paper_setting_differences(run("paper", "agent.loss_steps=last")) == ["loss on step 8 only"]
     assert paper_setting_differences(run("paper", "learn.target_sync_every=40")) == ["target copied every 40 updates"]
     assert paper_setting_differences(run("paper", "learn.gesture_cost=0.03")) == ["gestures cost the learner 0.03"]
+    assert paper_setting_differences(run("paper", "learn.replay_capacity=14000")) == [
+        "a replay memory of 14,000 experiences"]
+    assert paper_setting_differences(run("paper", "learn.replay_capacity=420")) == []  # scaled down, as quick's
     assert paper_setting_differences(run("paper", "augment.mirror=false")) == ["augmentation without the mirror"]
     assert paper_setting_differences(run("paper", "augment.max_shift=10")) == ["crops within 10 px of the centre"]
     # without augmentation (an ablation, named elsewhere) there are no crops to keep near the centre

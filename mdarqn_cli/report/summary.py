@@ -23,6 +23,9 @@ from mdarqn_cli.report.tables import Table, base_label, fmt, fmt_paper, last_met
 NOT_MEASURED = "not measured"
 METRICS = ("accuracy", "tpr", "fpr", "handshake_ratio")
 PAPER_PENALTY = 0.1
+#: The paper's replay memory (the 3,750 most recent experiences, DESIGN.md section 4). A smaller one is a scaled-down
+#: protocol (quick, smoke); a larger one a named deviation (paper-sim's memory of every experience).
+PAPER_REPLAY_CAPACITY = 3750
 
 
 def _letter(action: str) -> str:
@@ -50,6 +53,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"crops within {run.get('augment.max_shift')} px of the centre")
     if run.get("learn.target_sync_every", 0):
         out.append(f"target copied every {run.get('learn.target_sync_every')} updates")
+    if run.get("learn.replay_capacity", PAPER_REPLAY_CAPACITY) > PAPER_REPLAY_CAPACITY:
+        out.append(f"a replay memory of {run.get('learn.replay_capacity'):,} experiences")
     if run.get("learn.gesture_cost", 0):
         out.append(f"gestures cost the learner {run.get('learn.gesture_cost'):g}")
     if run.get("agent.feature_norm", False):
