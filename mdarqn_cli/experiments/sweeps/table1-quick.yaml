@@ -1,5 +1,5 @@
 # A reduced-scale Table I (issue 11): MDARQN with augmentation, MDARQN without it, and MDQN, 2 seeds each, on a
-# 3-day version of learncheck (the paper-sim agent: penalty 1 and Adam, see paper-sim.yaml): 400 steps and 400
+# 3-day version of learncheck (the paper-sim agent: penalty 1, Adam, a gesture cost; see paper-sim.yaml): 400 steps and 400
 # updates per stream a day (mini-buffer 1,000, 10 passes of 25), a 300-step test set, 100 live steps.
 # About 70-90 minutes on 2 cores with the local backend (one member at a time):
 #   mdarqn sweep run table1-quick --workers 1 && mdarqn report runs/table1-quick
