@@ -399,8 +399,9 @@ def reward_probe(
         return
     c = report["constant"]
     typer.echo(f"{config}: a learner that sees what the oracle reads ({detail}), {runs} run(s), "
-               f"{report['backups_per_day']} backup(s) a day, penalty {report['failure_penalty']}, "
-               f"{report['test_steps']} held-out test steps")
+               f"{report['backups_per_day']} backup(s) a day, penalty {report['failure_penalty']}, gesture cost "
+               f"{report['gesture_cost']:g}, memory {report['replay_capacity']:,}, {report['test_steps']} held-out "
+               "test steps")
     typer.echo(f"constant actions: wait {_v(c['wait'])}, look {_v(c['look'])}, wave {_v(c['wave'])}, handshake "
                f"{_v(c['handshake'])}; ceiling {_v(report['ceiling_accuracy'])}")
     typer.echo(f"{'day':>4}{'acc':>7}{'range':>13}{'TPR':>7}{'FPR':>7}{'live':>7}   greedy W/L/H/S (run 1)")
