@@ -109,8 +109,10 @@ def fitted_q_with_se(memory: list[tuple[State, int, float, State]], target: dict
     for (s, a), (total, n, squares) in sums.items():
         mean = total / n
         q.setdefault(s, np.zeros(N_ACTIONS))[a] = mean
-        var = max(squares / n - mean * mean, 0.0) * n / (n - 1) if n > 1 else float("nan")
-        se.setdefault(s, np.full(N_ACTIONS, np.nan))[a] = math.sqrt(var / n) if n > 1 else float("nan")
+        if n > 1:  # the sample variance's n / (n - 1), then over n: the mean's squared error
+            se.setdefault(s, np.full(N_ACTIONS, np.nan))[a] = math.sqrt(max(squares / n - mean * mean, 0.0) / (n - 1))
+        else:
+            se.setdefault(s, np.full(N_ACTIONS, np.nan))
     return q, se
 
 
