@@ -103,6 +103,8 @@ def assert_ranking_agrees_with_greedy(test_metrics: dict) -> None:
     for name, m in test_metrics.items():
         rk = m["handshake_ranking"]
         assert rk["auc"] is None or 0.0 <= rk["auc"] <= 1.0, name
+        # offering at half the ready steps offers at least one, so its precision is a share, and one above 0
+        assert rk["offer_precision"] is None or 0.0 < rk["offer_precision"] <= 1.0, name
         for med, rate in ((rk["margin_acceptable"], m["tpr"]), (rk["margin_other"], m["fpr"])):
             if med is not None and rate is not None and med != 0:
                 assert rate >= 0.5 if med > 0 else rate <= 0.5, (name, med, rate)

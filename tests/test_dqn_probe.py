@@ -15,7 +15,7 @@ import pytest
 
 from mdarqn_cli.config import resolve
 from mdarqn_cli.evaluation.dqn_probe import day_one_rewards, init_seeds, mean_curve, plan_inputs, training_plan
-from mdarqn_cli.evaluation.metrics import handshake_auc, handshake_ranking
+from mdarqn_cli.evaluation.metrics import break_even_precision, handshake_auc, handshake_ranking, offer_precision
 from mdarqn_cli.evaluation.probe import ProbeData, inputs
 
 S = 3  # handshake
@@ -37,17 +37,54 @@ def test_handshake_ranking_by_hand():
     # the same four steps: margins 0.5, -0.25 (acceptable) and 0.125, -0.25 (not)
     q = np.array([[0, 0.125, 0, 0.625], [0.5, 0, 0, 0.25], [0.25, 0, 0, 0.375], [0, 0.75, 0, 0.5]])
     r = handshake_ranking(q, [[S], [2, S], [0], [1]])
+    # at TPR 1/2 the threshold is the higher acceptable margin, 0.5, which only that step reaches: precision 1
     assert r == {"auc": pytest.approx(0.625), "margin_acceptable": pytest.approx(0.125),
-                 "margin_other": pytest.approx(-0.0625)}
+                 "margin_other": pytest.approx(-0.0625), "offer_precision": 1.0}
     # a ranking learnt but not acted on: every margin below 0 (no greedy handshake), yet perfectly ordered
     q2 = np.array([[0, 0, 0, -0.25], [0, 0, 0, -0.5], [0, 0, 0, -1.0], [0, 0, 0, -0.75]])
     r2 = handshake_ranking(q2, [[S], [S], [0], [1, 2]])
-    assert r2 == {"auc": 1.0, "margin_acceptable": pytest.approx(-0.375), "margin_other": pytest.approx(-0.875)}
-    # one kind of step absent: no AUC, no median for the missing kind
+    assert r2 == {"auc": 1.0, "margin_acceptable": pytest.approx(-0.375), "margin_other": pytest.approx(-0.875),
+                  "offer_precision": 1.0}
+    # one kind of step absent: no AUC, no median for the missing kind, no precision
     assert handshake_ranking(q2[:2], [[S], [S]]) == {"auc": None, "margin_acceptable": pytest.approx(-0.375),
-                                                    "margin_other": None}
+                                                    "margin_other": None, "offer_precision": None}
     with pytest.raises(ValueError):
         handshake_ranking(q2, [[S]])
+
+
+def test_offer_precision_by_hand():
+    """Margins 3, 2, 1, 0 where a hand is ready and 2.5, 1.5, 0.5, -1 where not. At TPR 1/2 the threshold is the
+    2nd ready margin, 2: offered 3, 2.5, 2, of which 2 ready (2/3); at 3/4 it is 1: 3, 2.5, 2, 1.5, 1 (3/5); at 1 it
+    is 0: all but -1 (4/7). Ties at the threshold are all offered: ready 1, 1 and not-ready 1, 0 give 2/3."""
+    ready = [True] * 4 + [False] * 4
+    margin = np.array([3, 2, 1, 0, 2.5, 1.5, 0.5, -1])
+    assert offer_precision(margin, ready) == pytest.approx(2 / 3)
+    assert offer_precision(margin, ready, tpr=0.75) == pytest.approx(3 / 5)
+    assert offer_precision(margin, ready, tpr=1.0) == pytest.approx(4 / 7)
+    assert offer_precision(np.array([1.0, 1.0, 1.0, 0.0]), [True, True, False, False]) == pytest.approx(2 / 3)
+    assert offer_precision(margin, [True] * 8) is None and offer_precision(margin, [False] * 8) is None
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError):
+            offer_precision(margin, ready, tpr=bad)
+    with pytest.raises(ValueError):
+        offer_precision(margin, ready[:4])
+
+
+def test_break_even_precision_by_hand():
+    """A handshake pays in immediate reward where its success p satisfies p - (1 - p) * penalty > 0, p > penalty /
+    (1 + penalty). With ready 0.92 and other 0.04 (the simulated world's): penalty 1 needs p > 1/2, a share of
+    ready offers (0.5 - 0.04) / 0.88 = 0.5227; the paper's 0.1 needs p > 1/11, (1/11 - 0.04) / 0.88 = 0.0579;
+    penalty 0 pays everywhere (0); penalty 19 needs p > 0.95, beyond a ready person's 0.92 (None)."""
+    assert break_even_precision(1.0, 0.92, 0.04) == pytest.approx(0.46 / 0.88)
+    assert break_even_precision(0.1, 0.92, 0.04) == pytest.approx((1 / 11 - 0.04) / 0.88)
+    assert break_even_precision(0.0, 0.92, 0.04) == 0.0
+    assert break_even_precision(19.0, 0.92, 0.04) is None
+    # at the break-even share the expected reward is 0
+    prec = break_even_precision(1.0, 0.92, 0.04)
+    p = prec * 0.92 + (1 - prec) * 0.04
+    assert p - (1 - p) * 1.0 == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError):
+        break_even_precision(1.0, 0.04, 0.92)
 
 
 def test_day_one_rewards_follow_the_paper():

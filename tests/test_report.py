@@ -653,6 +653,36 @@ def test_learning_verdict_against_the_best_constant_and_day_1(tmp_path):
     assert learning_verdict(SimpleNamespace(root=tmp_path, days=[])) is None
 
 
+def test_handshake_cue_says_whether_its_hands_would_pay():
+    """The cue's clause weighs the best stream's precision at TPR 1/2 against the share at which a handshake pays
+    (penalty 1, the world's 0.92 / 0.04: (0.5 - 0.04) / 0.88 = 0.523). 0.3 < 0.523: keeping the hand back is right
+    (the cue is short); 0.8 with a negative margin: the values hold it back; a recorded world states no outcomes, so
+    no share is named."""
+    from types import SimpleNamespace
+
+    from mdarqn_cli.report.rundata import RunData
+    from mdarqn_cli.report.summary import handshake_cue
+
+    def run(precision, margin, kind="sim", penalty=1.0):
+        rank = {"auc": 0.75, "margin_acceptable": margin, "offer_precision": precision}
+        days = [SimpleNamespace(day=1, evaluate={"test": {"fused": {}, "depth": {"handshake_ranking": rank}}})]
+        return RunData(root=Path("r"), config={"env": {"kind": kind, "sim": {}},
+                                               "reward": {"failure_penalty": penalty}}, days=days)
+
+    short = handshake_cue(run(0.3, -0.5))
+    assert short.endswith("were it to offer a hand at the 50% of ready steps it ranks highest, 0.300 of its offers "
+                          "would meet a ready person (a handshake pays above 0.523 at penalty 1): for what this "
+                          "stream sees, keeping its hand back is right; the cue is short, not the threshold"), short
+    held = handshake_cue(run(0.8, -0.5))
+    assert held.endswith("(a handshake pays above 0.523 at penalty 1): sharp enough to pay, so its values, not the "
+                         "cue, hold the hand back"), held
+    assert handshake_cue(run(0.8, 0.25)).endswith("(a handshake pays above 0.523 at penalty 1)")
+    # the paper's penalty: (1/11 - 0.04) / 0.88 = 0.058
+    assert "(a handshake pays above 0.058 at penalty 0.1)" in handshake_cue(run(0.3, -0.5, penalty=0.1))
+    recorded = handshake_cue(run(0.3, -0.5, kind="recorded"))
+    assert recorded.endswith("0.300 of its offers would meet a ready person"), recorded
+
+
 def test_learning_verdict_names_a_fusion_that_vetoes_a_stream(tmp_path):
     """A stream alone offers a hand at 0.8 of the ready steps and the fused policy at none: the verdict says the
     fusion vetoes it and names the other stream's AUC. Fused at 0.5 (over half of 0.8), a stream at 0.25 (under

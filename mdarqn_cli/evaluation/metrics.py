@@ -93,7 +93,49 @@ def handshake_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dic
     pos = np.array([HANDSHAKE in set(a) for a in acceptable], dtype=bool)
     return {"auc": handshake_auc(q, acceptable),
             "margin_acceptable": float(np.median(margin[pos])) if pos.any() else None,
-            "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None}
+            "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None,
+            "offer_precision": offer_precision(margin, pos)}
+
+
+#: The share of the handshake-acceptable steps at which `offer_precision` lets a ranking offer a hand: the demo's
+#: TPR target (issue 11).
+OFFER_TPR = 0.5
+
+
+def offer_precision(margin: np.ndarray, positive: Sequence[bool], tpr: float = OFFER_TPR) -> float | None:
+    """How right a ranking's hands would be if it offered them at TPR `tpr`: the threshold is the margin of the
+    ceil(tpr * P)-th highest of the P positive steps, and the result is the share of positives among all steps whose
+    margin reaches it (ties at the threshold are all offered). None when either class is empty.
+
+    This is what decides whether the cue can be acted on: a hand offered pays only where enough of the offers meet a
+    ready person (`break_even_precision`), whatever the greedy threshold."""
+    x = np.asarray(margin, dtype=np.float64)
+    pos = np.asarray(positive, dtype=bool)
+    if pos.shape != x.shape:
+        raise ValueError("margin and positive differ in length")
+    if not 0.0 < tpr <= 1.0:
+        raise ValueError(f"tpr must be in (0, 1], got {tpr}")
+    n_pos = int(pos.sum())
+    if n_pos == 0 or n_pos == len(x):
+        return None
+    k = int(np.ceil(tpr * n_pos))
+    threshold = np.sort(x[pos])[::-1][k - 1]
+    offered = x >= threshold
+    return float(pos[offered].sum() / offered.sum())
+
+
+def break_even_precision(penalty: float, p_ready: float, p_other: float) -> float | None:
+    """The share of offers that must meet a ready person for a handshake to pay in immediate reward: with success
+    p = prec * p_ready + (1 - prec) * p_other, the expected reward p - (1 - p) * penalty (paper V-C: +1, -penalty)
+    is 0 at p = penalty / (1 + penalty), so prec = (penalty / (1 + penalty) - p_other) / (p_ready - p_other).
+    0 where every hand pays (penalty / (1 + penalty) <= p_other); None where none does (>= p_ready)."""
+    if penalty < 0 or not 0.0 <= p_other < p_ready <= 1.0:
+        raise ValueError(f"break_even_precision: need penalty >= 0 and 0 <= p_other < p_ready <= 1, got {penalty}, "
+                         f"{p_other}, {p_ready}")
+    p = penalty / (1.0 + penalty)
+    if p >= p_ready:
+        return None
+    return max(0.0, (p - p_other) / (p_ready - p_other))
 
 
 def label_key(acceptable: Sequence[int], best: int) -> str:

@@ -16,6 +16,7 @@ from typing import Any
 
 from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS
 from mdarqn_cli.evaluation.baselines import test_set_baselines
+from mdarqn_cli.evaluation.metrics import OFFER_TPR, break_even_precision
 from mdarqn_cli.report.paper import PAPER_TABLE1
 from mdarqn_cli.report.rundata import RunData
 from mdarqn_cli.report.tables import Table, base_label, fmt, fmt_paper, last_metrics, most_chosen
@@ -206,10 +207,37 @@ def handshake_cue(run: RunData) -> str | None:
     text = f"the handshake cue (the best stream's handshake AUC, 0.5 blind): {fmt(r1['auc'])} ({m1}) on day {d1}"
     if d1 != d0:
         text += f" against {fmt(r0['auc'])} ({m0}) on day {d0}"
-    if r1.get("margin_acceptable") is not None and r1["margin_acceptable"] < 0:
+    below = r1.get("margin_acceptable") is not None and r1["margin_acceptable"] < 0
+    if below:
         text += ", below the greedy threshold where a hand is held out (median margin " \
                 f"{r1['margin_acceptable']:+.2f})"
+    prec = r1.get("offer_precision")
+    if prec is not None:
+        text += (f"; were it to offer a hand at the {OFFER_TPR:.0%} of ready steps it ranks highest, {fmt(prec)} of "
+                 "its offers would meet a ready person")
+        need, penalty = handshake_break_even(run)
+        if need is not None:
+            text += f" (a handshake pays above {fmt(need)} at penalty {penalty:g})"
+            if prec < need:
+                text += ": for what this stream sees, keeping its hand back is right; the cue is short, not the " \
+                        "threshold"
+            elif below:
+                text += ": sharp enough to pay, so its values, not the cue, hold the hand back"
     return text
+
+
+def handshake_break_even(run: RunData) -> tuple[float | None, float]:
+    """(`evaluation.metrics.break_even_precision` of the campaign's simulated world, its failure penalty): the
+    share of offered hands that must meet a ready person for a handshake to pay. (None, penalty) for a recorded
+    world, whose handshake outcomes no config states."""
+    from mdarqn_cli.config_sim import SimConfig
+
+    penalty = float(run.failure_penalty if run.failure_penalty is not None else PAPER_PENALTY)
+    if run.get("env.kind", "sim") != "sim":
+        return None, penalty
+    p_ready = float(run.get("env.sim.hs_p_ready", SimConfig.hs_p_ready))
+    p_other = float(run.get("env.sim.hs_p_other", SimConfig.hs_p_other))
+    return break_even_precision(penalty, p_ready, p_other), penalty
 
 
 def weakest_label(run: RunData) -> str | None:

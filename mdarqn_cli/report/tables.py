@@ -13,6 +13,7 @@ from typing import Any
 
 from mdarqn_cli.constants import ACTION_LEGEND
 from mdarqn_cli.constants import ACTION_LETTERS as LETTERS
+from mdarqn_cli.evaluation.metrics import OFFER_TPR
 from mdarqn_cli.report.paper import PAPER_TABLE1, TABLE1_METRICS, TABLE1_ROWS, real_robot_day
 from mdarqn_cli.report.rundata import DayRecord, RunData
 
@@ -210,18 +211,24 @@ def ranking_table(run: RunData) -> Table:
     """Per day and stream (and fused): how well the handshake values rank the test steps where a handshake is
     acceptable, whether or not the greedy policy offers a hand (`evaluation.metrics.handshake_ranking`)."""
     names = [*run.streams, "fused"] if len(run.streams) > 1 else list(run.streams)
-    cols = ["Day"] + [f"{m} {c}" for m in names for c in ("AUC", "margin (acceptable)", "margin (other)")]
+    keys = ("auc", "margin_acceptable", "margin_other", "offer_precision")
+    cols = ["Day"] + [f"{m} {c}" for m in names
+                      for c in ("AUC", "margin (acceptable)", "margin (other)", f"precision at TPR {OFFER_TPR:g}")]
 
     def cells(ev: dict[str, Any]) -> list[str]:
         ranks = [(ev.get("test", {}).get(m) or {}).get("handshake_ranking") or {} for m in names]
-        return [fmt(rk.get(k)) for rk in ranks for k in ("auc", "margin_acceptable", "margin_other")]
+        return [fmt(rk.get(k)) for rk in ranks for k in keys]
 
     rows = per_evaluated_day(run, len(cols), cells)
     note = ("AUC: the probability that a random test step where a handshake is acceptable has a larger margin "
             "Q(s, S) - max of the other Q-values than a random step where it is not (0.5: blind to the cue; 1: "
             "perfectly ranked); margins: their medians over the two kinds of steps. The greedy action is the "
             "handshake exactly where the margin is above 0, so an AUC well above 0.5 with margins all below 0 "
-            "is a cue learnt but not acted on (TPR 0): the failure penalty sets that threshold. The fused column "
+            "is a cue learnt but not acted on (TPR 0): the failure penalty sets that threshold. Precision at TPR "
+            "0.5: the share of ready steps among those whose margin reaches that of the median ready step, i.e. "
+            "how right its hands would be were the threshold moved to offer one at half the ready steps; below the "
+            "share at which a handshake pays (the summary names it), keeping the hand back is right for what the "
+            "stream sees. The fused column "
             "ranks the fused values: the sum fusion maps each stream's lowest action to about 0, so while S is "
             "the lowest value of both streams the fused margin compares only wait, look and wave and its AUC says "
             "nothing of the cue (it can fall below 0.5); read the streams'. n/a: evaluated before this was "
