@@ -224,15 +224,20 @@ def test_ranking_table_reads_each_stream_and_the_fusion(tmp_path):
     m = root / "day_02" / "evaluate" / "metrics.json"
     metrics = json.loads(m.read_text())
     metrics["test"]["depth"]["handshake_ranking"] = {"auc": 0.8125, "margin_acceptable": -0.125,
-                                                     "margin_other": -0.5}
+                                                     "margin_other": -0.5, "offer_precision": 0.375}
+    # evaluated before offer_precision was recorded
     metrics["test"]["fused"]["handshake_ranking"] = {"auc": 0.5, "margin_acceptable": None, "margin_other": -0.25}
     m.write_text(json.dumps(metrics))
     t = ranking_table(read_run(root))
-    assert t.columns[:4] == ["Day", "gray AUC", "gray margin (acceptable)", "gray margin (other)"]
-    assert t.columns[-3:] == ["fused AUC", "fused margin (acceptable)", "fused margin (other)"]
+    assert t.columns[:5] == ["Day", "gray AUC", "gray margin (acceptable)", "gray margin (other)",
+                             "gray precision at TPR 0.5"]
+    assert t.columns[-4:] == ["fused AUC", "fused margin (acceptable)", "fused margin (other)",
+                              "fused precision at TPR 0.5"]
     r = t.row("2")
-    assert (r["depth AUC"], r["depth margin (acceptable)"], r["depth margin (other)"]) == ("0.812", "-0.125", "-0.500")
+    assert (r["depth AUC"], r["depth margin (acceptable)"], r["depth margin (other)"],
+            r["depth precision at TPR 0.5"]) == ("0.812", "-0.125", "-0.500", "0.375")
     assert (r["fused AUC"], r["fused margin (acceptable)"], r["gray AUC"]) == ("0.500", "n/a", "n/a")
+    assert r["fused precision at TPR 0.5"] == "n/a"
     assert t.row("1")["depth AUC"] == "n/a" and t.row("3")["gray AUC"] == "pending"
 
 
