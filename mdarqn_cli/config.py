@@ -62,6 +62,10 @@ class AgentConfig:
     #: learn?"): each grey frame standardised by its own mean and spread (`networks.standardise_frames`);
     #: depth keeps the paper's input (its absolute values are the distance cue).
     input_norm: bool = False
+    #: 1: the paper's network, the 198x198 crop at full resolution. 2 or 3: a named deviation (README "A smaller
+    #: image"): the crop mean-pooled 2x2 or 3x3 before a trunk sized to give the same 7x7 grid
+    #: (`networks.TRUNKS`), so that an update costs a quarter or a ninth (MDARQN only).
+    downsample: int = 1
 
 
 @dataclass
@@ -306,6 +310,11 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(cfg.learn.grad_clip > 0, f"learn.grad_clip: expected > 0, got {cfg.learn.grad_clip}")
     need(not cfg.agent.feature_norm or cfg.agent.model == "mdarqn",
          "agent.feature_norm: only for model mdarqn (the MDQN stream has no per-location feature vectors)")
+    need(isinstance(cfg.agent.downsample, int) and not isinstance(cfg.agent.downsample, bool)
+         and cfg.agent.downsample in (1, 2, 3),
+         f"agent.downsample: expected 1 (the paper's full crop), 2 or 3, got {cfg.agent.downsample!r}")
+    need(cfg.agent.downsample == 1 or cfg.agent.model == "mdarqn",
+         "agent.downsample: only for model mdarqn (the MDQN baseline keeps the authors' full-resolution layers)")
     need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,
          f"augment.max_shift: expected >= 0 pixels (or null: anywhere in the frame), got {cfg.augment.max_shift}")
     need(cfg.learn.target_sync_every >= 0,

@@ -47,14 +47,28 @@ class StreamOutput:
     feature_scale: torch.Tensor | None = None
 
 
-def conv_trunk() -> nn.Sequential:
-    """16@9x9 s3, 32@8x8 s2, 64@7x7 s2, 256@6x6 s1, ReLU after each: 1x198x198 -> 64 -> 29 -> 12 -> 7."""
-    return nn.Sequential(
-        nn.Conv2d(1, 16, 9, stride=3), nn.ReLU(),
-        nn.Conv2d(16, 32, 8, stride=2), nn.ReLU(),
-        nn.Conv2d(32, 64, 7, stride=2), nn.ReLU(),
-        nn.Conv2d(64, FEATURES, 6, stride=1), nn.ReLU(),
-    )
+#: `downsample` (a named deviation, `agent.downsample`; 1 is the paper's network): the crop mean-pooled k x k
+#: before the trunk, whose four convolutions are resized so that the grid stays 7x7 feature vectors of D channels
+#: (the attention, LSTM, Q head, gaze steering and overlays see the same shapes). k -> (out, kernel, stride,
+#: padding) per layer.
+TRUNKS: dict[int, tuple[tuple[int, int, int, int], ...]] = {
+    1: ((16, 9, 3, 0), (32, 8, 2, 0), (64, 7, 2, 0), (FEATURES, 6, 1, 0)),  # 198 -> 64 -> 29 -> 12 -> 7
+    2: ((16, 5, 2, 0), (32, 4, 2, 0), (64, 5, 2, 0), (FEATURES, 4, 1, 0)),  # 99 -> 48 -> 23 -> 10 -> 7
+    3: ((16, 4, 2, 0), (32, 4, 2, 0), (64, 3, 2, 0), (FEATURES, 3, 1, 1)),  # 66 -> 32 -> 15 -> 7 -> 7
+}
+
+
+def conv_trunk(downsample: int = 1) -> nn.Sequential:
+    """The paper's trunk (`downsample` 1): 16@9x9 s3, 32@8x8 s2, 64@7x7 s2, 256@6x6 s1, ReLU after each:
+    1x198x198 -> 64 -> 29 -> 12 -> 7. With `downsample` k in `TRUNKS`, the trunk for a (198 / k)^2 input."""
+    if downsample not in TRUNKS:
+        raise ValueError(f"downsample must be one of {sorted(TRUNKS)}, got {downsample!r}")
+    layers: list[nn.Module] = []
+    channels = 1
+    for out, kernel, stride, padding in TRUNKS[downsample]:
+        layers += [nn.Conv2d(channels, out, kernel, stride=stride, padding=padding), nn.ReLU()]
+        channels = out
+    return nn.Sequential(*layers)
 
 
 class SoftAttention(nn.Module):
@@ -123,15 +137,20 @@ class MDARQNStream(nn.Module):
     input_norm (a named deviation, `agent.input_norm`, which gives it to the grey stream; not in the paper): every
     frame is standardised by its own mean and spread before the trunk (`standardise_frames`), instead of the
     paper's [0, 1] input. No parameter and no state: the weights files keep their keys; their metadata names it.
+
+    downsample (a named deviation, `agent.downsample`; not in the paper): the 198x198 crop is mean-pooled k x k
+    and the trunk is the one `TRUNKS` sizes for it, so the 7x7 grid of attention locations is unchanged. At k 3
+    the trunk's convolutions cost about a seventh of the paper's (10 M multiply-adds a frame against 76 M).
     """
 
     def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False,
-                 input_norm: bool = False) -> None:
+                 input_norm: bool = False, downsample: int = 1) -> None:
         super().__init__()
         self.input_norm = bool(input_norm)
+        self.downsample = int(downsample)
         self.use_attention = attention
         self.q_head_relu = q_head_relu
-        self.trunk = conv_trunk()
+        self.trunk = conv_trunk(self.downsample)
         self.feature_norm = nn.LayerNorm(FEATURES) if feature_norm else None
         self.attention = SoftAttention() if attention else None
         self.lstm = LSTM()
@@ -148,6 +167,8 @@ class MDARQNStream(nn.Module):
         if x.shape[1:] != (FRAMES, CROP, CROP):
             raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
         frames = (standardise_frames(x) if self.input_norm else x).reshape(b * t, 1, CROP, CROP)
+        if self.downsample > 1:
+            frames = nn.functional.avg_pool2d(frames, self.downsample)
         feat = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # [B*8, D, 7, 7]
         a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
         if self.feature_norm is not None:
@@ -228,14 +249,17 @@ def input_norm_for(modality: str, input_norm: bool) -> bool:
 
 
 def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
-                feature_norm: bool = False, input_norm: bool = False) -> nn.Module:
+                feature_norm: bool = False, input_norm: bool = False, downsample: int = 1) -> nn.Module:
     """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: each
-    frame standardised by its own statistics (`standardise_frames`)."""
+    frame standardised by its own statistics (`standardise_frames`); `downsample`: MDARQN's crop pooled k x k
+    before a trunk sized for it (`TRUNKS`)."""
     if model == "mdarqn":
         return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
-                            input_norm=input_norm)
+                            input_norm=input_norm, downsample=downsample)
     if model == "mdqn":
         if feature_norm:
             raise ValueError("feature_norm is for the MDARQN stream only")
+        if downsample != 1:
+            raise ValueError("downsample is for the MDARQN stream only")
         return MDQNStream(input_norm=input_norm)
     raise ValueError(f"unknown model {model!r} (expected 'mdarqn' or 'mdqn')")

@@ -198,6 +198,10 @@ def probe(
                                       help="Train the agent.feature_norm variant of MDARQN: every trunk feature "
                                            "vector layer-normalised before the attention weighs it (a named "
                                            "deviation)."),
+    downsample: int = typer.Option(1, "--downsample", metavar="K",
+                                   help="Train the agent.downsample variant of MDARQN: the crop mean-pooled KxK "
+                                        "(2 or 3) before a trunk sized for it, an update at a quarter or a ninth of "
+                                        "the cost (a named deviation; 1: the paper's full crop)."),
     config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
                                       help="Probe the world of this campaign config (file or built-in name); "
                                            "default: the built-in world."),
@@ -234,6 +238,10 @@ def probe(
         raise UserError("--no-attention is for --model mdarqn: MDQN has no attention")
     if model == "mdqn" and feature_norm:
         raise UserError("--feature-norm is for --model mdarqn: MDQN has no feature vectors to normalise")
+    if downsample not in (1, 2, 3):
+        raise UserError(f"--downsample must be 1, 2 or 3 (got {downsample})")
+    if model == "mdqn" and downsample != 1:
+        raise UserError("--downsample is for --model mdarqn: MDQN keeps the authors' full-resolution layers")
     if schedule not in SCHEDULES:
         raise UserError(f"--schedule must be one of {', '.join(SCHEDULES)} (got {schedule!r})")
     if not 0 < lr <= 1:
@@ -247,7 +255,7 @@ def probe(
     cfg = simulated_config(config, overrides)
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, warmup=warmup,
                        shift=shift, target=target, input_norm=input_norm, model=model, attention=not no_attention,
-                       feature_norm=feature_norm, sim=cfg.env.sim,
+                       feature_norm=feature_norm, downsample=downsample, sim=cfg.env.sim,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
@@ -260,6 +268,8 @@ def probe(
                         for m, x in report["per_stream"].items())
         net = {"mdqn": "MDQN", "mdarqn": "MDARQN" if report["attention"] else "MDARQN without attention"}
         fit = report["train_fit"]
+        k = report["downsample"]
+        pooled = f", the crop pooled {k}x{k}" if k > 1 else ""
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
                           f"  on training steps {_v(fit['per_rule'][r]['accuracy'])} ({fit['per_rule'][r]['steps']})"
                           for r, x in report["per_rule"].items())
@@ -278,7 +288,8 @@ def probe(
                    f"{report['schedule']}, warm-up {report['warmup']}, trained on the "
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}"
-                   f"{', trunk features normalised' if report['feature_norm'] else ''}), "
+                   f"{', trunk features normalised' if report['feature_norm'] else ''}"
+                   f"{pooled}), "
                    f"{report['seconds']:.0f} s\n"
                    f"world: {world_text(report['world'])}")
 

@@ -291,20 +291,22 @@ def acceptable_nll(logits: Any, mask: Any) -> Any:
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
                  schedule: str = "constant", warmup: int = 0, model: str = "mdarqn", attention: bool = True,
-                 feature_norm: bool = False, advance: Callable[[int], None] | None = None) -> Any:
+                 feature_norm: bool = False, downsample: int = 1,
+                 advance: Callable[[int], None] | None = None) -> Any:
     """One stream (`model` "mdarqn", with or without `attention`, or the paper's MDQN baseline) trained on the
     oracle's labels with the last step's Q as logits (step 8 of MDARQN, MDQN's one): cross-entropy on the best
     action, or `acceptable_nll` on the acceptable set (target "acceptable"); with `shift`, each training sample
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
     each frame (`networks.standardise_frames`); `feature_norm`: MDARQN's trunk features layer-normalised
-    (`agent.feature_norm`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
+    (`agent.feature_norm`); `downsample`: MDARQN's crop pooled k x k before a trunk sized for it
+    (`agent.downsample`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
     import torch
 
     from mdarqn_cli.agent.networks import input_norm_for, make_stream
 
     torch.manual_seed(seed)
     net = make_stream(model, attention=attention, feature_norm=feature_norm,
-                      input_norm=input_norm_for(modality, input_norm))
+                      input_norm=input_norm_for(modality, input_norm), downsample=downsample)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
@@ -391,7 +393,8 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
           batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
           streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0, target: str = "best",
           input_norm: bool = False, model: str = "mdarqn", attention: bool = True, feature_norm: bool = False,
-          sim: dict | None = None, workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          downsample: int = 1, sim: dict | None = None, workers: int = 2,
+          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
@@ -402,9 +405,9 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     if schedule not in SCHEDULES or not lr > 0 or warmup < 0:
         raise ValueError(f"need lr > 0, warmup >= 0 and schedule in {SCHEDULES}, got {lr}, {warmup}, {schedule!r}")
-    if model not in MODELS or (model == "mdqn" and (not attention or feature_norm)):
-        raise ValueError(f"model must be one of {MODELS} (attention and feature_norm only for mdarqn), got "
-                         f"{model!r}, attention={attention}, feature_norm={feature_norm}")
+    if model not in MODELS or (model == "mdqn" and (not attention or feature_norm or downsample != 1)):
+        raise ValueError(f"model must be one of {MODELS} (attention, downsample and feature_norm only for mdarqn), "
+                         f"got {model!r}, attention={attention}, feature_norm={feature_norm}, downsample={downsample}")
     if precision == "auto":
         from mdarqn_cli.hardware import cpu_has_bf16
 
@@ -426,7 +429,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
                                schedule=schedule, warmup=warmup, model=model, attention=attention,
-                               feature_norm=feature_norm, advance=b.advance)
+                               feature_norm=feature_norm, downsample=downsample, advance=b.advance)
             probs[m], ent = predict_with_attention(net, test, m, precision)
             entropy[m] = None if ent is None else round(float(ent.mean()), 4)
             fit_probs[m] = predict(net, fit, m, precision)
@@ -450,6 +453,7 @@ def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, epis
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
         "target": target, "input_norm": bool(input_norm), "model": model,
         "attention": bool(attention) and model == "mdarqn", "feature_norm": bool(feature_norm),
+        "downsample": int(downsample),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report

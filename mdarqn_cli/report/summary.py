@@ -62,6 +62,9 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append("trunk features layer-normalised")
     if run.get("agent.input_norm", False):
         out.append("inputs standardised")
+    if run.get("agent.downsample", 1) != 1:
+        k = run.get("agent.downsample")
+        out.append(f"the crop pooled {k}x{k} before a smaller trunk")
     if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
         out.append("streams fused by their handshake AUC")
     return out

@@ -24,6 +24,8 @@ def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
             del agent[key]
     if agent["fusion_weights"] == "equal":  # likewise the paper's fusion
         del agent["fusion_weights"]
+    if agent["downsample"] == 1:  # likewise the paper's full crop
+        del agent["downsample"]
     return {"agent": agent, "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
             "precision": resolved_precision(cfg), "device": cfg.device}
 
@@ -58,7 +60,7 @@ def build_agent(cfg: CampaignConfig):
                            grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer,
                            gesture_cost=cfg.learn.gesture_cost,
                            feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
-                           fusion_weights=cfg.agent.fusion_weights)
+                           fusion_weights=cfg.agent.fusion_weights, downsample=cfg.agent.downsample)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):
