@@ -66,6 +66,9 @@ def test_train_stream_builds_the_model_it_is_asked_for():
     full = train_stream(data, "depth", **kw)
     normed = train_stream(data, "depth", feature_norm=True, **kw)
     assert normed.feature_norm is not None and full.feature_norm is None
+    pooled = train_stream(data, "depth", downsample=3, **kw)
+    assert pooled.downsample == 3 and full.downsample == 1
+    assert pooled.trunk[0].kernel_size == (4, 4) and full.trunk[0].kernel_size == (9, 9)
     assert isinstance(mdqn, MDQNStream)
     assert isinstance(plain, MDARQNStream) and plain.attention is None and full.attention is not None
     # the same seed and steps: without attention the rest of the network starts and moves as with it
@@ -80,6 +83,8 @@ def test_probe_refuses_mdqn_without_attention():
         probe(32, 1, model="darqn")
     with pytest.raises(ValueError, match="feature_norm only for mdarqn"):
         probe(32, 1, model="mdqn", feature_norm=True)
+    with pytest.raises(ValueError, match="downsample and feature_norm only for mdarqn"):
+        probe(32, 1, model="mdqn", downsample=2)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -87,6 +92,9 @@ def test_probe_refuses_mdqn_without_attention():
     (["--model", "mdqn", "--no-attention"], "error: --no-attention is for --model mdarqn: MDQN has no attention"),
     (["--model", "mdqn", "--feature-norm"],
      "error: --feature-norm is for --model mdarqn: MDQN has no feature vectors to normalise"),
+    (["--downsample", "4"], "error: --downsample must be 1, 2 or 3 (got 4)"),
+    (["--model", "mdqn", "--downsample", "3"],
+     "error: --downsample is for --model mdarqn: MDQN keeps the authors' full-resolution layers"),
 ])
 def test_cli_refuses_a_bad_model_in_one_line(tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", *args], cwd=tmp_path,
@@ -104,3 +112,12 @@ def test_probe_trains_mdqn_as_a_user_runs_it(tmp_path):
     (report,) = [json.loads(x) for x in r.stdout.splitlines() if x.startswith("{")]
     assert report["model"] == "mdqn" and report["attention"] is False
     assert [x["attention_entropy"] for x in report["per_stream"].values()] == [None, None]
+    assert report["downsample"] == 1
+
+
+def test_probe_trains_a_pooled_stream_as_a_user_runs_it(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", "--downsample", "3", "--steps", "32",
+                        "--test-steps", "2", "--epochs", "1"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "per MDARQN stream" in r.stdout and "the crop pooled 3x3" in r.stdout

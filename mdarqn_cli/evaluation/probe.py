@@ -156,7 +156,16 @@ def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: di
                 if advance:
                     advance(len(p) * episode)
         loaded = [np.load(p) for p in paths]
-        frames = {m: np.concatenate([z[m] for z in loaded]) for m in modalities}
+        sizes = [len(z["best"]) for z in loaded]
+        frames = {}
+        for m in modalities:  # one part at a time into the whole: memory of the frames plus one part's
+            first = loaded[0][m]
+            frames[m] = np.empty((sum(sizes), *first.shape[1:]), first.dtype)
+            at = 0
+            for z, size in zip(loaded, sizes, strict=True):
+                frames[m][at:at + size] = first if at == 0 else z[m]
+                at += size
+            del first
         best = np.concatenate([z["best"] for z in loaded])
         acc = np.concatenate([z["acc"] for z in loaded])
         action = np.concatenate([z["action"] for z in loaded])
