@@ -35,7 +35,13 @@ def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     assert set(SECTIONS) <= set(data)
     assert data["quick"] is True
     assert all(_positive(data["peak"]["cpu"][k]) for k in ("fp32_gflops", "bf16_gflops"))
-    learner = data["learner"]
+    learner = [r for r in data["learner"] if r["downsample"] == 1]
+    (pooled,) = [r for r in data["learner"] if r["downsample"] != 1]  # agent.downsample, beside the paper's
+    assert (pooled["model"], pooled["precision"], pooled["downsample"]) == ("mdarqn", "fp32", 3)
+    assert _positive(pooled["speedup_vs_full_crop"])
+    paper_flops = next(r["gflop_per_update"] for r in learner if (r["model"], r["precision"], r["reference"]) == (
+        "mdarqn", "fp32", False))
+    assert pooled["gflop_per_update"] < paper_flops / 3  # counted: the trunk does about a seventh of the paper's
     # MDARQN and MDQN, fp32 and bf16, plus one reference learner each, per device.
     assert {(r["model"], r["precision"], r["reference"]) for r in learner if r["device"] == "cpu"} == {
         (m, p, False) for m in ("mdarqn", "mdqn") for p in ("fp32", "bf16")} | {

@@ -75,3 +75,21 @@ def test_the_summary_names_it():
 
     run = RunData(root=Path("x"), config=resolve("paper", overrides=["agent.downsample=3"]).to_dict(), days=[])
     assert paper_setting_differences(run) == ["the crop pooled 3x3 before a smaller trunk"]
+
+
+@pytest.mark.parametrize("k, macs", [
+    # by hand, output positions x kernel area x in x out channels per convolution, one frame:
+    # 64^2*81*1*16 + 29^2*64*16*32 + 12^2*49*32*64 + 7^2*36*64*256 (the paper's)
+    (1, 64**2 * 81 * 16 + 29**2 * 64 * 16 * 32 + 12**2 * 49 * 32 * 64 + 7**2 * 36 * 64 * 256),
+    # 48^2*25*16 + 23^2*16*16*32 + 10^2*25*32*64 + 7^2*16*64*256
+    (2, 48**2 * 25 * 16 + 23**2 * 16 * 16 * 32 + 10**2 * 25 * 32 * 64 + 7**2 * 16 * 64 * 256),
+    # 32^2*16*16 + 15^2*16*16*32 + 7^2*9*32*64 + 7^2*9*64*256
+    (3, 32**2 * 16 * 16 + 15**2 * 16 * 16 * 32 + 7**2 * 9 * 32 * 64 + 7**2 * 9 * 64 * 256),
+])
+def test_trunk_cost_by_hand(k: int, macs: int):
+    """What makes the deviation worth having: 76.2 M multiply-adds a frame for the paper's trunk, 10.2 M at k 3."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as fc:
+        conv_trunk(k)(torch.zeros(1, 1, 198 // k, 198 // k))
+    assert fc.get_total_flops() == 2 * macs

@@ -42,10 +42,11 @@ def _sync(device: str) -> None:
 
 
 def learner_rate(model: str, precision: str, batch_size: int, repeats: int, peak_gflops: float,
-                 device: str = "cpu", reference: bool = False) -> dict[str, Any]:
-    """Time one stream's update (best of `repeats`) and derive updates/s, samples/s, GFLOP/s, MFU."""
+                 device: str = "cpu", reference: bool = False, downsample: int = 1) -> dict[str, Any]:
+    """Time one stream's update (best of `repeats`) and derive updates/s, samples/s, GFLOP/s, MFU. `downsample`:
+    MDARQN with the crop pooled k x k before its smaller trunk (`agent.downsample`; 1 the paper's)."""
     torch.manual_seed(0)
-    net = make_stream(model)
+    net = make_stream(model, downsample=downsample)
     batch = synthetic_batch(batch_size, device=device)
     if reference:
         learner = ReferenceLearner(copy.deepcopy(net).to(device))
@@ -60,7 +61,7 @@ def learner_rate(model: str, precision: str, batch_size: int, repeats: int, peak
     sec = timed(one, repeats)
     gflops = flops / sec / 1e9
     out = {"model": model, "precision": precision, "device": device, "reference": reference,
-           "batch": batch_size, "seconds_per_update": sec, "updates_per_s": 1 / sec,
+           "downsample": downsample, "batch": batch_size, "seconds_per_update": sec, "updates_per_s": 1 / sec,
            "samples_per_s": batch_size / sec, "gflop_per_update": flops / 1e9, "gflops": gflops,
            "mfu": gflops / peak_gflops if peak_gflops > 0 else None}
     if not reference:

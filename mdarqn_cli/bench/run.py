@@ -83,6 +83,11 @@ def mark_mfu(rows: list[dict[str, Any]], peaks: dict[str, Any]) -> None:
                                                                         p[f"{prec}_gflops"])
 
 
+#: The `agent.downsample` factor the learner section also times, beside the paper's full crop (README "A smaller
+#: image"): its row carries `speedup_vs_full_crop`, the paper's fp32 update time over its own, measured in one run.
+BENCH_DOWNSAMPLE = 3
+
+
 def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for d in devices:
@@ -95,6 +100,13 @@ def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> li
             for r in rows[-2:]:
                 r["speedup_vs_reference"] = ref["seconds_per_update"] / r["seconds_per_update"]
             rows.append(ref)
+            if model == "mdarqn":
+                paper = rows[-3]  # this device's fp32 MDARQN row
+                pooled = learner_rate(model, "fp32", sz["batch"], sz["repeats"], peaks[d]["fp32_gflops"], device=d,
+                                      downsample=BENCH_DOWNSAMPLE)
+                pooled["speedup_vs_reference"] = ref["seconds_per_update"] / pooled["seconds_per_update"]
+                pooled["speedup_vs_full_crop"] = paper["seconds_per_update"] / pooled["seconds_per_update"]
+                rows.append(pooled)
     mark_mfu(rows, peaks)
     return rows
 
@@ -155,7 +167,7 @@ def projection(res: dict[str, Any]) -> dict[str, Any]:
     cfg = resolve(None, overrides=["precision=auto"])
     prec = resolved_precision(cfg)
     rate = {r["model"]: r for r in res["learner"] if r["device"] == "cpu" and not r["reference"]
-            and r["precision"] == prec}["mdarqn"]
+            and r["precision"] == prec and r.get("downsample", 1) == 1}["mdarqn"]
     steps = sum(cfg.collect.steps_per_day)
     days = len(cfg.collect.steps_per_day)
     collect_best = max((c for c in res["collect"] if c["as_collect_stage_runs"]), key=lambda c: c["steps_per_s"])
@@ -255,6 +267,9 @@ def table(res: dict[str, Any]) -> list[tuple[str, str]]:
     for r in res["learner"]:
         name = f"learner {r['model']} {'REFERENCE fp32' if r['reference'] else r['precision']} {r['device']}"
         extra = f", x{r['speedup_vs_reference']:.2f} vs ref" if "speedup_vs_reference" in r else ""
+        if r.get("downsample", 1) > 1:
+            name += f" (crop pooled {r['downsample']}x{r['downsample']})"
+            extra += f", x{r['speedup_vs_full_crop']:.2f} vs the full crop"
         rows.append((name, f"{r['updates_per_s']:.3f} upd/s, {r['samples_per_s']:.1f} samples/s, "
                            f"MFU {mfu_figure(r)}{extra}"))
     for d in res["decision"]:
