@@ -52,6 +52,12 @@ what each location's features hold. Measured on the default probe's depth stream
 world"): 2.5-3.1 nats after its 450 updates over three initialisations (2.2-2.4 with `feature_norm`), and
 attention fixed at uniform cost 0.017 accuracy on one: a near-uniform glimpse is not why the probe underfits.
 
+`downsample` (`--downsample K`, default 1: the paper's full crop) trains the `agent.downsample` variant: the crop
+mean-pooled K x K before a trunk sized for the same 7x7 grid, an update at about a quarter (K 2) or a ninth (K 3) of
+the paper's cost on these CPUs. Measured on a validation split (README, "A smaller image"): at the probe's 450
+updates it scores as the paper's stream does, and in the paper's stream's time it trains on four times the worlds
+for eight times the updates (depth 0.822, TPR 0.905, FPR 0.014 on the best action).
+
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
 """
