@@ -64,7 +64,8 @@ class AgentConfig:
     input_norm: bool = False
     #: 1: the paper's network, the 198x198 crop at full resolution. 2 or 3: a named deviation (README "A smaller
     #: image"): the crop mean-pooled 2x2 or 3x3 before a trunk sized to give the same 7x7 grid
-    #: (`networks.TRUNKS`), so that an update costs a quarter or a ninth (MDARQN only).
+    #: (`networks.TRUNKS`): a third or a seventh of the trunk's multiply-adds, a learner update in about half or 0.3
+    #: of the paper's time on these CPUs (MDARQN only).
     downsample: int = 1
 
 

@@ -200,8 +200,8 @@ def probe(
                                            "deviation)."),
     downsample: int = typer.Option(1, "--downsample", metavar="K",
                                    help="Train the agent.downsample variant of MDARQN: the crop mean-pooled KxK "
-                                        "(2 or 3) before a trunk sized for it, an update at a quarter or a ninth of "
-                                        "the cost (a named deviation; 1: the paper's full crop)."),
+                                        "(2 or 3) before a trunk sized for it, an update in about half or 0.3 of "
+                                        "the time (a named deviation; 1: the paper's full crop)."),
     config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
                                       help="Probe the world of this campaign config (file or built-in name); "
                                            "default: the built-in world."),

@@ -53,8 +53,8 @@ world"): 2.5-3.1 nats after its 450 updates over three initialisations (2.2-2.4 
 attention fixed at uniform cost 0.017 accuracy on one: a near-uniform glimpse is not why the probe underfits.
 
 `downsample` (`--downsample K`, default 1: the paper's full crop) trains the `agent.downsample` variant: the crop
-mean-pooled K x K before a trunk sized for the same 7x7 grid, an update at about a quarter (K 2) or a ninth (K 3) of
-the paper's cost on these CPUs. Measured on a validation split (README, "A smaller image"): at the probe's 450
+mean-pooled K x K before a trunk sized for the same 7x7 grid: a learner update at about half (K 2) or 0.3 (K 3) of
+the paper's time on these CPUs (`make bench`'s learner section times K 3 beside the paper's). Measured on a validation split (README, "A smaller image"): at the probe's 450
 updates it scores as the paper's stream does, and in the paper's stream's time it trains on four times the worlds
 for eight times the updates (depth 0.822, TPR 0.905, FPR 0.014 on the best action).
 
