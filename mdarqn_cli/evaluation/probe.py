@@ -54,9 +54,11 @@ attention fixed at uniform cost 0.017 accuracy on one: a near-uniform glimpse is
 
 `downsample` (`--downsample K`, default 1: the paper's full crop) trains the `agent.downsample` variant: the crop
 mean-pooled K x K before a trunk sized for the same 7x7 grid: a learner update at about half (K 2) or 0.3 (K 3) of
-the paper's time on these CPUs (`make bench`'s learner section times K 3 beside the paper's). Measured on a validation split (README, "A smaller image"): at the probe's 450
-updates it scores as the paper's stream does, and in the paper's stream's time it trains on four times the worlds
-for eight times the updates (depth 0.822, TPR 0.905, FPR 0.014 on the best action).
+the paper's time on these CPUs (`make bench`'s learner section times K 3 beside the paper's). Measured on a
+validation split (README, "A smaller image"): at the probe's 450 updates it scores as the paper's stream does, and
+with four times the worlds and eight times the updates (about 2.4 times the paper's 450 in time) the depth stream
+reaches 0.822, TPR 0.905, FPR 0.014 on the best action; on held-out worlds, `--downsample 3 --steps 9600` scores
+0.757 / 0.772 / 0.028 in 602 s (the defaults: 0.708 / 0.535 / 0.016).
 
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
