@@ -220,18 +220,20 @@ def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="the probe at its defaults: renders 3,000 steps, trains two streams (10-25 minutes on 2 "
-                           "cores): set MDARQN_SLOW=1")
+                    reason="the probe at its defaults: renders 10,200 steps, trains two streams (15-20 minutes on 2 "
+                           "cores, 10 GB of memory): set MDARQN_SLOW=1")
 def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     """At smaller budgets (600 or 1,200 training steps, one stream) the probe did not beat the constant action on
-    its 150 held-out steps (0.353 and 0.520 against 0.593); at its defaults it did (0.648 against 0.502)."""
-    from mdarqn_cli.evaluation.probe import TRAIN_BASE, probe
+    its 150 held-out steps (0.353 and 0.520 against 0.593); at the issue's first defaults it did (0.648 against
+    0.502); at today's defaults it clears the issue's margin of 0.25 (README "The probe's defaults")."""
+    from mdarqn_cli.evaluation.probe import TARGET_ABOVE_CONSTANT, TRAIN_BASE, probe
 
     r = probe()
-    assert r["train_steps"] == 2400 and r["test_steps"] == 600
+    assert r["train_steps"] == 9600 and r["test_steps"] == 600 and r["updates_per_stream"] == 1200
+    assert (r["target"], r["input_norm"], r["downsample"]) == ("acceptable", True, 3)
     # the held-out worlds are calibration's, far from the training worlds
-    assert min(held_out_seeds(24, 0)) > TRAIN_BASE + 96
-    assert r["accuracy"] > r["best_constant_accuracy"]
+    assert min(held_out_seeds(24, 0)) > TRAIN_BASE + 384
+    assert r["accuracy"] > r["best_constant_accuracy"] + TARGET_ABOVE_CONSTANT
     assert set(r["per_stream"]) == {"gray", "depth"}
 
 

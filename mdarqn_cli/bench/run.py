@@ -92,16 +92,15 @@ def learner(sz: dict[str, int], devices: list[str], peaks: dict[str, Any]) -> li
     rows = []
     for d in devices:
         for model in ("mdarqn", "mdqn"):
-            for prec in ("fp32", "bf16"):
-                rows.append(learner_rate(model, prec, sz["batch"], sz["repeats"],
-                                         peaks[d][f"{prec}_gflops"], device=d))
+            timed = {prec: learner_rate(model, prec, sz["batch"], sz["repeats"], peaks[d][f"{prec}_gflops"], device=d)
+                     for prec in ("fp32", "bf16")}
             ref = learner_rate(model, "fp32", sz["batch"], sz["repeats"], peaks[d]["fp32_gflops"], device=d,
                                reference=True)
-            for r in rows[-2:]:
+            for r in timed.values():
                 r["speedup_vs_reference"] = ref["seconds_per_update"] / r["seconds_per_update"]
-            rows.append(ref)
+            rows.extend([*timed.values(), ref])
             if model == "mdarqn":
-                paper = rows[-3]  # this device's fp32 MDARQN row
+                paper = timed["fp32"]  # this device's fp32 MDARQN row, full crop
                 pooled = learner_rate(model, "fp32", sz["batch"], sz["repeats"], peaks[d]["fp32_gflops"], device=d,
                                       downsample=BENCH_DOWNSAMPLE)
                 pooled["speedup_vs_reference"] = ref["seconds_per_update"] / pooled["seconds_per_update"]

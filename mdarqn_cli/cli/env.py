@@ -164,10 +164,12 @@ def world_text(deviations: dict) -> str:
 
 @app.command("probe")
 def probe(
-    steps: int = typer.Option(2400, "--steps", "-n", metavar="N",
-                              help="Training steps gathered (rendered) on training seeds."),
+    steps: int | None = typer.Option(None, "--steps", "-n", metavar="N", show_default="9600",
+                                     help="Training steps gathered (rendered) on training seeds (about 1 MB of "
+                                          "memory each)."),
     test_steps: int = typer.Option(600, "--test-steps", metavar="N", help="Test steps gathered on held-out seeds."),
-    epochs: int = typer.Option(6, "--epochs", metavar="N", help="Passes over the training steps per stream."),
+    epochs: int | None = typer.Option(None, "--epochs", metavar="N", show_default="4",
+                                      help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
     lr: float = typer.Option(3e-4, "--lr", metavar="LR",
@@ -180,13 +182,14 @@ def probe(
     shift: int = typer.Option(0, "--shift", metavar="PX",
                               help="Move each training sample by a random offset of up to PX pixels (0-40; edges "
                                    "replicated), the shift the campaign's random crops give. 0: centre crops only."),
-    target: str = typer.Option("best", "--target", metavar="best|acceptable",
-                               help="What the streams learn: the oracle's best action (cross-entropy, the issue's "
-                                    "probe), or any acceptable one (-log P(acceptable), what accuracy scores)."),
-    input_norm: bool = typer.Option(False, "--input-norm",
-                                    help="Train the agent.input_norm variant: each grey frame standardised by "
-                                         "its own mean and spread (a named deviation; default: the paper's [0, 1] "
-                                         "input)."),
+    target: str | None = typer.Option(None, "--target", metavar="best|acceptable", show_default="acceptable",
+                                      help="What the streams learn: any acceptable action (-log P(acceptable), what "
+                                           "accuracy scores), or the oracle's best one (cross-entropy, the issue's "
+                                           "first probe)."),
+    input_norm: bool | None = typer.Option(None, "--input-norm/--no-input-norm", show_default="--input-norm",
+                                           help="Train the agent.input_norm variant: each grey frame standardised "
+                                                "by its own mean and spread (a named deviation), or the paper's "
+                                                "[0, 1] input."),
     model: str = typer.Option("mdarqn", "--model", metavar="mdarqn|mdqn",
                               help="Which stream to train: the paper's MDARQN (trunk, attention, LSTM), or its MDQN "
                                    "baseline (the 8 frames as channels, then fully connected layers)."),
@@ -198,10 +201,16 @@ def probe(
                                       help="Train the agent.feature_norm variant of MDARQN: every trunk feature "
                                            "vector layer-normalised before the attention weighs it (a named "
                                            "deviation)."),
-    downsample: int = typer.Option(1, "--downsample", metavar="K",
-                                   help="Train the agent.downsample variant of MDARQN: the crop mean-pooled KxK "
-                                        "(2 or 3) before a trunk sized for it, an update in about half or 0.3 of "
-                                        "the time (a named deviation; 1: the paper's full crop)."),
+    downsample: int | None = typer.Option(None, "--downsample", metavar="K",
+                                          show_default="3 for MDARQN, 1 for MDQN",
+                                          help="Train the agent.downsample variant of MDARQN: the crop mean-pooled "
+                                               "KxK (2 or 3) before a trunk sized for it, an update in about half "
+                                               "or 0.3 of the time (a named deviation; 1: the paper's full crop)."),
+    issue_probe: bool = typer.Option(False, "--issue-probe",
+                                     help="The probe as issue 10 first specified it (the defaults before "
+                                          "2026-12-23, every earlier probe figure): --steps 2400 --epochs 6 "
+                                          "--target best --no-input-norm --downsample 1; any of those options "
+                                          "given as well wins."),
     config: str | None = typer.Option(None, "--config", "-c", metavar="CONFIG",
                                       help="Probe the world of this campaign config (file or built-in name); "
                                            "default: the built-in world."),
@@ -212,9 +221,12 @@ def probe(
     quiet: bool = QuietOption,
 ) -> None:
     """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
-    on the oracle's best action (with --target acceptable, on any acceptable one) and scores them on held-out
-    seeds beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >=
-    0.85, TPR >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). It also scores
+    on the oracle's acceptable actions (with --target best, on its best one) and scores them on held-out seeds
+    beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >= 0.85, TPR
+    >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). Its defaults take 13-15
+    minutes on 2 cores and 10 GB of memory. The pooled crop (four times the worlds in that time), the standardised
+    grey frames and the acceptable set are named deviations of the probe, not of any campaign (--issue-probe: the
+    probe as first specified; README "The probe's defaults" has both on held-out worlds). It also scores
     each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far above
     its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
     report's "world" names what differs from the built-in world)."""
@@ -227,9 +239,14 @@ def probe(
         TARGET_FPR,
         TARGET_TPR,
         TARGETS,
+        probe_options,
     )
     from mdarqn_cli.evaluation.probe import probe as run_probe
 
+    chosen = probe_options(model, issue_probe, train_steps=steps, epochs=epochs, target=target,
+                           input_norm=input_norm, downsample=downsample)
+    steps, epochs, target = chosen["train_steps"], chosen["epochs"], chosen["target"]
+    input_norm, downsample = chosen["input_norm"], chosen["downsample"]
     if target not in TARGETS:
         raise UserError(f"--target must be one of {', '.join(TARGETS)} (got {target!r})")
     if model not in MODELS:

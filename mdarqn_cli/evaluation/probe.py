@@ -3,11 +3,25 @@
 The check to run before a 14-day campaign. Simulated steps are gathered under a mixed behaviour (the
 oracle's best action half of the time, a uniform random action otherwise) on training world seeds, and
 under the same behaviour on held-out seeds for the test. Each MDARQN stream (grey, depth) is trained
-supervised on the oracle's best action: cross-entropy with step 8's Q head as the logits (paper IV: the
-action is chosen from step 8), Adam, the centre crop the agent acts on. The streams' softmax outputs are
+supervised on the oracle's labels with step 8's Q head as the logits (paper IV: the action is chosen from
+step 8), Adam, the centre crop the agent acts on: by default on its acceptable set (`target`), the issue's
+first probe on its best action with cross-entropy. The streams' softmax outputs are
 averaged; the report is Table I's accuracy, TPR and FPR of that choice on the held-out steps, beside the
 best constant action on the same steps, and which of issue 10's targets they meet (`targets`: accuracy >= 0.85,
 TPR >= 0.8, FPR <= 0.05, 0.25 above that constant). Nothing here touches a campaign.
+
+**The defaults** (`DEFAULT_*`; issue 10 asks for its targets at the probe's default size, in <= 15 minutes on 2
+cores): 9,600 training steps, 4 passes (1,200 updates a stream), trained on the acceptable set, the grey frames
+standardised, MDARQN's crop pooled 3x3. Each is a deviation of the probe, not of any campaign (campaigns keep the
+paper's network), and each is one measured before: the acceptable set because accuracy scores it and the best
+action never names "look", acceptable wherever someone near faces the robot or not; the standardised grey frames
+because the per-person shades otherwise leave the grey stream blind; the pooled crop because at the paper's size
+the streams underfit within the time (0.3 of the paper's update time lets them see four times the worlds).
+Chosen on a validation split (training seeds from 700,000, validation seeds from 850,000 on, never the held-out
+ones; the depth stream alone, fp32): 9,600 steps, 1,200 updates: 0.882 / TPR 0.876 / FPR 0.040 (4,800 steps, the
+same updates: 0.863 / 0.819 / 0.044). Then run once per held-out seed (README, "The probe's defaults"). Until
+2026-12-23 the defaults were `ISSUE_PROBE` (`--issue-probe`): 2,400 steps, 6 passes, the best action, the paper's
+[0, 1] input and full crop; every probe figure before that date is that probe.
 
 Adam's learning rate is `--lr` (default 3e-4) throughout (`--schedule constant`, the default), or decays to 0 along
 half a cosine (`cosine`), after a linear ramp over the first `--warmup` updates (default 0). Measured on a validation
@@ -15,8 +29,8 @@ split and on two seeds of held-out worlds (README, "The simulated world"), 1e-3 
 against 0.703), leaves both streams blind on the other (0.550 against 0.698) and, with a 50-update ramp, scores as
 the default does (0.703 and 0.715): the default stays.
 
-`target` (`--target`, default "best", the issue's definition) chooses what the streams are trained to
-predict. "acceptable" (a measured deviation of the probe, not of any campaign) trains on the whole
+`target` (`--target`, default "acceptable"; "best" is the issue's definition) chooses what the streams are trained
+to predict. "acceptable" (a measured deviation of the probe, not of any campaign) trains on the whole
 acceptable set instead: the loss is -log P(the choice is acceptable) = -log sum_{a in A(s)} softmax(q)_a
 (`acceptable_nll`), which is what the probe's accuracy scores. On the best action alone, a stream is also
 taught distinctions that the scoring does not ask for, and that one modality shows far less than the other:
@@ -30,8 +44,9 @@ torso was a box symmetric front to back. Measured on a validation split (README,
 pixels, as the campaign's random crops do (paper V-E), without their mirror. Measured on a validation split
 (README, "The simulated world"), a 10-pixel shift helps most the offered-hand cue.
 
-`input_norm` (`--input-norm`, default off: the paper's [0, 1] input) trains the campaign's `agent.input_norm`
-variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`); depth as it is.
+`input_norm` (`--input-norm`, the default; `--no-input-norm`: the paper's [0, 1] input) trains the campaign's
+`agent.input_norm` variant: each grey frame standardised by its own mean and spread (`networks.standardise_frames`);
+depth as it is.
 `feature_norm` (`--feature-norm`, default off) trains the `agent.feature_norm` variant: every trunk feature vector
 a_l layer-normalised before eq. 6 weighs it.
 
@@ -52,13 +67,14 @@ what each location's features hold. Measured on the default probe's depth stream
 world"): 2.5-3.1 nats after its 450 updates over three initialisations (2.2-2.4 with `feature_norm`), and
 attention fixed at uniform cost 0.017 accuracy on one: a near-uniform glimpse is not why the probe underfits.
 
-`downsample` (`--downsample K`, default 1: the paper's full crop) trains the `agent.downsample` variant: the crop
-mean-pooled K x K before a trunk sized for the same 7x7 grid: a learner update at about half (K 2) or 0.3 (K 3) of
-the paper's time on these CPUs (`make bench`'s learner section times K 3 beside the paper's). Measured on a
-validation split (README, "A smaller image"): at the probe's 450 updates it scores as the paper's stream does, and
-with four times the worlds and eight times the updates (about 2.4 times the paper's 450 in time) the depth stream
-reaches 0.822, TPR 0.905, FPR 0.014 on the best action; on held-out worlds, `--downsample 3 --steps 9600` scores
-0.757 / 0.772 / 0.028 in 602 s (the defaults: 0.708 / 0.535 / 0.016).
+`downsample` (`--downsample K`, default 3 for MDARQN, 1 for MDQN; 1 is the paper's full crop) trains the
+`agent.downsample` variant: the crop mean-pooled K x K before a trunk sized for the same 7x7 grid: a learner update
+at about half (K 2) or 0.3 (K 3) of the paper's time on these CPUs (`make bench`'s learner section times K 3 beside
+the paper's). Measured on a validation split (README, "A smaller image"): at the probe's 450 updates it scores as
+the paper's stream does, and with four times the worlds and eight times the updates (about 2.4 times the paper's 450
+in time) the depth stream reaches 0.822, TPR 0.905, FPR 0.014 on the best action; on held-out worlds,
+`--issue-probe --downsample 3 --steps 9600` scores 0.757 / 0.772 / 0.028 in 602 s (the issue's probe: 0.708 / 0.535 /
+0.016).
 
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
@@ -266,6 +282,17 @@ def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
     return torch.stack([translate(x[i], int(dy), int(dx)) for i, (dy, dx) in enumerate(offsets)])
 
 
+#: The probe's defaults (issue 10 item 5: its targets at its default size, within 15 minutes on 2 cores), chosen on a
+#: validation split and then run once per held-out seed (the module docstring, "The defaults"): 9,600 training
+#: steps, 4 passes (1,200 updates a stream), trained on the acceptable set, the grey frames standardised, MDARQN's
+#: crop pooled 3x3. The issue's own probe is `ISSUE_PROBE` (`env probe --issue-probe`).
+DEFAULT_TRAIN_STEPS, DEFAULT_EPOCHS = 9600, 4
+DEFAULT_TARGET, DEFAULT_INPUT_NORM, DEFAULT_DOWNSAMPLE = "acceptable", True, 3
+#: The probe as issue 10 first specified it, the defaults before 2026-12-23: 2,400 steps, 6 passes, cross-entropy on
+#: the best action, the paper's [0, 1] input and its full crop. Every probe figure measured before that date is this.
+ISSUE_PROBE: dict[str, Any] = {"train_steps": 2400, "epochs": 6, "target": "best", "input_norm": False,
+                               "downsample": 1}
+
 #: Which stream `env probe --model` trains: the paper's MDARQN (with or without attention) or its MDQN baseline.
 MODELS = ("mdarqn", "mdqn")
 #: What `env probe --target` may train the streams on (the module docstring).
@@ -406,16 +433,40 @@ def per_rule(chosen: np.ndarray, data: ProbeData) -> dict[str, dict[str, Any]]:
     return out
 
 
-def probe(train_steps: int = 2400, test_steps: int = 600, *, seed: int = 0, episode: int = 25, epochs: int = 6,
-          batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
-          streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0, target: str = "best",
-          input_norm: bool = False, model: str = "mdarqn", attention: bool = True, feature_norm: bool = False,
-          downsample: int = 1, sim: dict | None = None, workers: int = 2,
-          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
-    """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`."""
+def default_downsample(model: str) -> int:
+    """The pooling a probe of `model` trains with unless told: `DEFAULT_DOWNSAMPLE` for MDARQN, 1 for MDQN (whose
+    layers are the authors', at full resolution)."""
+    return DEFAULT_DOWNSAMPLE if model == "mdarqn" else 1
+
+
+def probe_options(model: str = "mdarqn", issue_probe: bool = False, **given: Any) -> dict[str, Any]:
+    """`train_steps`, `epochs`, `target`, `input_norm` and `downsample` for a probe of `model`: each one `given` (not
+    None) as given, else `ISSUE_PROBE`'s with `issue_probe`, else the defaults (`DEFAULT_*`, `default_downsample`).
+    MDQN is never pooled unless asked (and then refused by `probe`)."""
+    unknown = set(given) - set(ISSUE_PROBE)
+    if unknown:
+        raise TypeError(f"unknown probe options {sorted(unknown)}")
+    preset = dict(ISSUE_PROBE) if issue_probe else {
+        "train_steps": DEFAULT_TRAIN_STEPS, "epochs": DEFAULT_EPOCHS, "target": DEFAULT_TARGET,
+        "input_norm": DEFAULT_INPUT_NORM, "downsample": DEFAULT_DOWNSAMPLE}
+    if model != "mdarqn":
+        preset["downsample"] = 1
+    return {k: preset[k] if given.get(k) is None else given[k] for k in preset}
+
+
+def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed: int = 0, episode: int = 25,
+          epochs: int = DEFAULT_EPOCHS, batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
+          streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0,
+          target: str = DEFAULT_TARGET, input_norm: bool = DEFAULT_INPUT_NORM, model: str = "mdarqn",
+          attention: bool = True, feature_norm: bool = False, downsample: int | None = None, sim: dict | None = None,
+          workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+    """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`. `downsample`
+    None: `default_downsample(model)`."""
 
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
 
+    if downsample is None:
+        downsample = default_downsample(model)
     if train_steps < batch or test_steps < 1:
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
     if target not in TARGETS:
