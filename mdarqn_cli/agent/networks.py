@@ -158,18 +158,20 @@ class MDARQNStream(nn.Module):
         # channels_last makes the trunk's convolutions about 1.5x faster on this CPU (FACTS.md).
         self.trunk.to(memory_format=torch.channels_last)
 
-    def forward(self, x: torch.Tensor) -> StreamOutput:
-        """x: [B, 8, 198, 198] in [0, 1] -> q [B, 8, 4], attention [B, 8, 7, 7].
+    def forward(self, x: torch.Tensor, prepared: bool = False) -> StreamOutput:
+        """x: [B, 8, 198, 198] in [0, 1] -> q [B, 8, 4], attention [B, 8, 7, 7]. With `prepared`, x is already
+        what the trunk sees, `prepare_frames(x, self.input_norm, self.downsample)` ([B, 8, 198 / k, 198 / k]).
 
         The trunk runs once over all B*8 frames; the LSTM state is zero at the first frame of every state.
         """
         b, t = x.shape[0], x.shape[1]
-        if x.shape[1:] != (FRAMES, CROP, CROP):
-            raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {CROP}, {CROP}], got {list(x.shape)}")
-        frames = (standardise_frames(x) if self.input_norm else x).reshape(b * t, 1, CROP, CROP)
-        if self.downsample > 1:
-            frames = nn.functional.avg_pool2d(frames, self.downsample)
-        feat = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # [B*8, D, 7, 7]
+        side = CROP // self.downsample if prepared else CROP
+        if x.shape[1:] != (FRAMES, side, side):
+            raise ValueError(f"MDARQNStream expects [B, {FRAMES}, {side}, {side}]"
+                             f"{' (prepared)' if prepared else ''}, got {list(x.shape)}")
+        frames = x if prepared else prepare_frames(x, self.input_norm, self.downsample)
+        side = CROP // self.downsample
+        feat = self.trunk(frames.reshape(b * t, 1, side, side).contiguous(memory_format=torch.channels_last))
         a = feat.flatten(2).transpose(1, 2).reshape(b, t, GRID * GRID, FEATURES).contiguous()
         if self.feature_norm is not None:
             a = self.feature_norm(a).to(feat.dtype)
@@ -227,6 +229,18 @@ class MDQNStream(nn.Module):
         # Flatten in (channel, row, column) order whatever the memory format, as Torch7's View did.
         q = self.head(feat.contiguous().flatten(1))
         return StreamOutput(q=q.float().unsqueeze(1), attention=None)
+
+
+def prepare_frames(x: torch.Tensor, input_norm: bool, downsample: int) -> torch.Tensor:
+    """What MDARQN's trunk sees of x [B, 8, 198, 198] in [0, 1]: each frame standardised (`input_norm`,
+    `standardise_frames`), then mean-pooled k x k (`downsample`): [B, 8, 198 / k, 198 / k]. No parameters, and
+    each frame's result depends on that frame alone, so it may be computed ahead (`MDARQNStream(prepared=True)`)."""
+    frames = standardise_frames(x) if input_norm else x
+    if downsample > 1:
+        b, t = x.shape[0], x.shape[1]
+        side = CROP // downsample
+        frames = nn.functional.avg_pool2d(frames.reshape(b * t, 1, CROP, CROP), downsample).reshape(b, t, side, side)
+    return frames
 
 
 def standardise_frames(x: torch.Tensor) -> torch.Tensor:

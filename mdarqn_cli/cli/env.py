@@ -165,8 +165,8 @@ def world_text(deviations: dict) -> str:
 @app.command("probe")
 def probe(
     steps: int | None = typer.Option(None, "--steps", "-n", metavar="N", show_default="9600",
-                                     help="Training steps gathered (rendered) on training seeds (about 1 MB of "
-                                          "memory each)."),
+                                     help="Training steps gathered (rendered) on training seeds (0.28 MB of "
+                                          "memory each at --downsample 3, 0.94 MB at 1)."),
     test_steps: int = typer.Option(600, "--test-steps", metavar="N", help="Test steps gathered on held-out seeds."),
     epochs: int | None = typer.Option(None, "--epochs", metavar="N", show_default="4",
                                       help="Passes over the training steps per stream."),
@@ -224,7 +224,7 @@ def probe(
     on the oracle's acceptable actions (with --target best, on its best one) and scores them on held-out seeds
     beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >= 0.85, TPR
     >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). Its defaults take 13-15
-    minutes on 2 cores and 10 GB of memory. The pooled crop (four times the worlds in that time), the standardised
+    minutes on 2 cores and about 4 GB of memory. The pooled crop (four times the worlds in that time), the standardised
     grey frames and the acceptable set are named deviations of the probe, not of any campaign (--issue-probe: the
     probe as first specified; README "The probe's defaults" has both on held-out worlds). It also scores
     each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far above

@@ -74,7 +74,9 @@ the paper's). Measured on a validation split (README, "A smaller image"): at the
 the paper's stream does, and with four times the worlds and eight times the updates (about 2.4 times the paper's 450
 in time) the depth stream reaches 0.822, TPR 0.905, FPR 0.014 on the best action; on held-out worlds,
 `--issue-probe --downsample 3 --steps 9600` scores 0.757 / 0.772 / 0.028 in 602 s (the issue's probe: 0.708 / 0.535 /
-0.016).
+0.016). A pooled stream's frames are gathered as what its trunk sees (`gather(prepare=...)`,
+`networks.prepare_frames`: standardised, then pooled, float32 66x66 at K 3): the same inputs to the last bit, in a
+ninth of the pixels, so the default probe's 9,600 training steps take 2.7 GB instead of 9.0 GB of crops.
 
 `sim` (`--config` / `--set env.sim.KEY=VALUE`, default the built-in world) probes a world variant, the world a
 campaign config records; the report's `world` names the keys that differ from the built-in world's.
@@ -88,7 +90,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -120,21 +122,33 @@ class ProbeData:
     action: np.ndarray | None = None  # [N] int64: the behaviour's action at each step
     success: np.ndarray | None = None  # [N] bool: that action was a handshake and it succeeded
     rule: np.ndarray | None = None  # [N] int64: which of task.py's rules (1-6) decided the label
+    #: modality -> (input_norm, downsample) for the modalities whose frames are stored as what MDARQN's trunk sees
+    #: (`networks.prepare_frames`; float32 [N, 8, 198 / k, 198 / k]): `gather(prepare=...)`
+    prepared: dict[str, tuple[bool, int]] = field(default_factory=dict)
 
 
 def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict | None, out: str,
-                 full: bool = False, modalities: tuple[str, ...] = MODALITIES) -> str:
+                 full: bool = False, modalities: tuple[str, ...] = MODALITIES,
+                 prepare: dict[str, tuple[bool, int]] | None = None) -> str:
     """One worker's part: `episode` steps per seed; writes an .npz of frames and labels, returns its path.
-    Frames are the centre crops the agent acts on, or with `full` the whole 240x320 frames (for random crops)."""
+    Frames are the centre crops the agent acts on, or with `full` the whole 240x320 frames (for random crops);
+    those of a modality in `prepare` are stored step by step as what MDARQN's trunk sees of the crop
+    (`prepare_frames` with that (input_norm, downsample)), float32."""
     from mdarqn_cli.constants import HEIGHT, WIDTH
     from mdarqn_cli.data.augment import centre_box
     from mdarqn_cli.envs.sim import SimConfig, SocialInteractionEnv
 
+    prepare = prepare or {}
+    if full and prepare:
+        raise ValueError("prepared frames are centre crops: not with full=True")
     x0, y0 = (0, 0) if full else centre_box()
     h, w = (HEIGHT, WIDTH) if full else (CROP, CROP)
     env = SocialInteractionEnv(SimConfig.from_dict(sim))
     n = len(seeds) * episode
-    frames = {m: np.empty((n, FRAMES, h, w), np.uint8 if m == "gray" else np.uint16) for m in modalities}
+    frames = {m: np.empty((n, FRAMES, h, w), np.uint8 if m == "gray" else np.uint16) for m in modalities
+              if m not in prepare}
+    frames.update({m: np.empty((n, FRAMES, CROP // k, CROP // k), np.float32) for m, (_, k) in prepare.items()})
+    to_trunk = _trunk_input if prepare else None
     best = np.empty(n, np.int64)
     acc = np.zeros((n, N_ACTIONS), bool)
     action = np.empty(n, np.int64)
@@ -147,7 +161,8 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
             obs, info = env.reset(seed=int(seed))
             for _ in range(episode):
                 for m in modalities:
-                    frames[m][k] = obs[m][:, y0:y0 + h, x0:x0 + w]
+                    crop = obs[m][:, y0:y0 + h, x0:x0 + w]
+                    frames[m][k] = to_trunk(crop, m, *prepare[m]) if m in prepare else crop
                 best[k], rule[k] = info["oracle"]["best"], info["rule"]
                 acc[k, info["oracle"]["acceptable"]] = True
                 a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
@@ -162,18 +177,33 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
     return out
 
 
+def _trunk_input(crop: np.ndarray, modality: str, input_norm: bool, downsample: int) -> np.ndarray:
+    """One step's 8 centre crops as MDARQN's trunk sees them: [8, 198 / k, 198 / k] float32 (`prepare_frames`)."""
+    import torch
+
+    from mdarqn_cli.agent.networks import prepare_frames
+    from mdarqn_cli.data.augment import to_network_input
+
+    x = torch.from_numpy(to_network_input(crop[None], modality, DEFAULT_DEPTH_MAX_MM))
+    return prepare_frames(x, input_norm, downsample)[0].numpy()
+
+
 def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: dict | None = None,
            workers: int = 2, advance: Callable[[int], None] | None = None, full: bool = False,
-           modalities: tuple[str, ...] = MODALITIES) -> ProbeData:
+           modalities: tuple[str, ...] = MODALITIES,
+           prepare: dict[str, tuple[bool, int]] | None = None) -> ProbeData:
     """Steps from `seeds` (`episode` each), rendered in `workers` spawned processes (FACTS.md: spawn): the
-    frames of `modalities`, centre-cropped, or with `full` whole (`_gather_part`)."""
+    frames of `modalities`, centre-cropped, or with `full` whole (`_gather_part`). A modality in `prepare`
+    (modality -> (input_norm, downsample)) is stored as its MDARQN trunk's input: at k 3 float32 66x66, a ninth of
+    the pixels, 2.25 (grey) and 4.5 (depth) times less memory than the crops."""
     import multiprocessing as mp
 
     parts = [seeds[i::workers] for i in range(workers) if seeds[i::workers]]
     with tempfile.TemporaryDirectory(prefix="mdarqn-probe-") as tmp:
         paths = [str(Path(tmp) / f"part{i}.npz") for i in range(len(parts))]
         with ProcessPoolExecutor(len(parts), mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_gather_part, p, episode, oracle_share, sim, path, full, tuple(modalities))
+            futures = [pool.submit(_gather_part, p, episode, oracle_share, sim, path, full, tuple(modalities),
+                                   prepare)
                        for p, path in zip(parts, paths, strict=True)]
             for f, p in zip(futures, parts, strict=True):
                 f.result()
@@ -196,7 +226,7 @@ def gather(seeds: list[int], episode: int, *, oracle_share: float = 0.5, sim: di
         success = np.concatenate([z["success"] for z in loaded])
         rule = np.concatenate([z["rule"] for z in loaded])
     return ProbeData(frames=frames, best=best, acceptable=[list(np.nonzero(r)[0]) for r in acc],
-                     action=action, success=success, rule=rule)
+                     action=action, success=success, rule=rule, prepared=dict(prepare or {}))
 
 
 def take(data: ProbeData, idx: np.ndarray) -> ProbeData:
@@ -207,7 +237,7 @@ def take(data: ProbeData, idx: np.ndarray) -> ProbeData:
 
     return ProbeData(frames={m: f[idx] for m, f in data.frames.items()}, best=data.best[idx],
                      acceptable=[data.acceptable[i] for i in idx], action=pick(data.action),
-                     success=pick(data.success), rule=pick(data.rule))
+                     success=pick(data.success), rule=pick(data.rule), prepared=dict(data.prepared))
 
 
 def fit_subset(n: int, seed: int, steps: int = FIT_STEPS) -> np.ndarray:
@@ -253,11 +283,24 @@ def _fmt(x: float | None, sign: bool = False) -> str:
 
 
 def inputs(frames: np.ndarray, modality: str, idx: np.ndarray) -> Any:
+    """The network input of steps `idx`: crops scaled to [0, 1], or prepared frames (float32) as they are."""
     import torch
 
     from mdarqn_cli.data.augment import to_network_input
 
+    if frames.dtype == np.float32:
+        return torch.from_numpy(frames[idx])
     return torch.from_numpy(to_network_input(frames[idx], modality, DEFAULT_DEPTH_MAX_MM))
+
+
+def _forward(net: Any, data: ProbeData, modality: str, x: Any) -> Any:
+    """net(x), told when x is prepared; refuses frames prepared for another network than `net`."""
+    if modality not in data.prepared:
+        return net(x)
+    if data.prepared[modality] != (getattr(net, "input_norm", None), getattr(net, "downsample", None)):
+        raise ValueError(f"{modality} frames were prepared as (input_norm, downsample) {data.prepared[modality]}, "
+                         f"not for this network")
+    return net(x, prepared=True)
 
 
 def translate(x: Any, dy: int, dx: int) -> Any:
@@ -356,6 +399,8 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     shifts = np.random.default_rng([seed, 1])  # its own stream: the minibatch order is the same for any shift
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if shift and modality in data.prepared:
+        raise ValueError("a shift moves crops' pixels: not prepared (pooled) frames")
     n = len(data.best)
     total = epochs * (n // batch)
     k = 0
@@ -366,7 +411,8 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
         for start in range(0, n - batch + 1, batch):
             idx = np.sort(order[start:start + batch])
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-                logits = net(random_shift(inputs(data.frames[modality], modality, idx), shift, shifts)).q[:, -1].float()
+                x = random_shift(inputs(data.frames[modality], modality, idx), shift, shifts)
+                logits = _forward(net, data, modality, x).q[:, -1].float()
             if target == "acceptable":
                 loss = acceptable_nll(logits, mask[idx])
             else:
@@ -400,7 +446,7 @@ def predict_with_attention(net: Any, data: ProbeData, modality: str, precision: 
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
         for start in range(0, len(data.best), batch):
             idx = np.arange(start, min(start + batch, len(data.best)))
-            res = net(inputs(data.frames[modality], modality, idx))
+            res = _forward(net, data, modality, inputs(data.frames[modality], modality, idx))
             out.append(torch.softmax(res.q[:, -1].float(), -1))
             if res.attention is not None and getattr(net, "attention", None) is not None:
                 beta = res.attention.float().flatten(2).clamp_min(1e-12)  # [B, T, 49]
@@ -463,6 +509,7 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`. `downsample`
     None: `default_downsample(model)`."""
 
+    from mdarqn_cli.agent.networks import input_norm_for
     from mdarqn_cli.envs.sim.calibrate import held_out_seeds
 
     if downsample is None:
@@ -481,12 +528,16 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
 
         precision = "bf16" if cpu_has_bf16() else "fp32"
     t0 = time.monotonic()
+    # a pooled MDARQN stream's frames are kept as its trunk's input: a ninth of the pixels (`gather(prepare=...)`)
+    prepare = ({m: (input_norm_for(m, input_norm), downsample) for m in streams}
+               if model == "mdarqn" and downsample > 1 and not shift else None)
     n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
     bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
     with bar("probe: gather", total=(n_train + n_test) * episode) as b:
         train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, sim=sim,
-                       workers=workers, advance=b.advance)
-        test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance)
+                       workers=workers, advance=b.advance, prepare=prepare)
+        test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance,
+                      prepare=prepare)
     updates = epochs * (len(train.best) // batch)
     fit = take(train, fit_subset(len(train.best), seed))
     probs: dict[str, np.ndarray] = {}
