@@ -148,7 +148,6 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
     frames = {m: np.empty((n, FRAMES, h, w), np.uint8 if m == "gray" else np.uint16) for m in modalities
               if m not in prepare}
     frames.update({m: np.empty((n, FRAMES, CROP // k, CROP // k), np.float32) for m, (_, k) in prepare.items()})
-    to_trunk = _trunk_input if prepare else None
     best = np.empty(n, np.int64)
     acc = np.zeros((n, N_ACTIONS), bool)
     action = np.empty(n, np.int64)
@@ -162,7 +161,7 @@ def _gather_part(seeds: list[int], episode: int, oracle_share: float, sim: dict 
             for _ in range(episode):
                 for m in modalities:
                     crop = obs[m][:, y0:y0 + h, x0:x0 + w]
-                    frames[m][k] = to_trunk(crop, m, *prepare[m]) if m in prepare else crop
+                    frames[m][k] = _trunk_input(crop, m, *prepare[m]) if m in prepare else crop
                 best[k], rule[k] = info["oracle"]["best"], info["rule"]
                 acc[k, info["oracle"]["acceptable"]] = True
                 a = int(info["oracle"]["best"]) if rng.random() < oracle_share else int(rng.integers(N_ACTIONS))
@@ -492,11 +491,9 @@ def probe_options(model: str = "mdarqn", issue_probe: bool = False, **given: Any
     unknown = set(given) - set(ISSUE_PROBE)
     if unknown:
         raise TypeError(f"unknown probe options {sorted(unknown)}")
-    preset = dict(ISSUE_PROBE) if issue_probe else {
+    preset = ISSUE_PROBE if issue_probe else {
         "train_steps": DEFAULT_TRAIN_STEPS, "epochs": DEFAULT_EPOCHS, "target": DEFAULT_TARGET,
-        "input_norm": DEFAULT_INPUT_NORM, "downsample": DEFAULT_DOWNSAMPLE}
-    if model != "mdarqn":
-        preset["downsample"] = 1
+        "input_norm": DEFAULT_INPUT_NORM, "downsample": default_downsample(model)}
     return {k: preset[k] if given.get(k) is None else given[k] for k in preset}
 
 
