@@ -10,7 +10,7 @@ import pytest
 from mdarqn_cli.evaluation.probe import probe_options
 
 # What the README and `env probe --help` promise, written out by hand.
-DEFAULTS = {"train_steps": 9600, "epochs": 4, "target": "acceptable", "input_norm": True, "downsample": 3}
+DEFAULTS = {"train_steps": 9600, "epochs": 6, "target": "acceptable", "input_norm": True, "downsample": 3}
 ISSUE = {"train_steps": 2400, "epochs": 6, "target": "best", "input_norm": False, "downsample": 1}
 
 
@@ -55,5 +55,5 @@ def test_env_probe_help_names_the_defaults_and_the_issue_s_probe(tmp_path):
     assert r.returncode == 0
     text = " ".join(r.stdout.split())  # the help wraps its columns
     for words in ("--issue-probe", "--no-input-norm", "[default: (9600)]", "[default: (acceptable)]",
-                  "[default: (3 for MDARQN, 1 for MDQN)]", "[default: (4)]", "[default: (--input-norm)]"):
+                  "[default: (3 for MDARQN, 1 for MDQN)]", "[default: (6)]", "[default: (--input-norm)]"):
         assert words in text, words

@@ -229,7 +229,7 @@ def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     from mdarqn_cli.evaluation.probe import TARGET_ABOVE_CONSTANT, TRAIN_BASE, probe
 
     r = probe()
-    assert r["train_steps"] == 9600 and r["test_steps"] == 600 and r["updates_per_stream"] == 1200
+    assert r["train_steps"] == 9600 and r["test_steps"] == 600 and r["updates_per_stream"] == 1800
     assert (r["target"], r["input_norm"], r["downsample"]) == ("acceptable", True, 3)
     # the held-out worlds are calibration's, far from the training worlds
     assert min(held_out_seeds(24, 0)) > TRAIN_BASE + 384

@@ -168,7 +168,7 @@ def probe(
                                      help="Training steps gathered (rendered) on training seeds (0.28 MB of "
                                           "memory each at --downsample 3, 0.94 MB at 1)."),
     test_steps: int = typer.Option(600, "--test-steps", metavar="N", help="Test steps gathered on held-out seeds."),
-    epochs: int | None = typer.Option(None, "--epochs", metavar="N", show_default="4",
+    epochs: int | None = typer.Option(None, "--epochs", metavar="N", show_default="6",
                                       help="Passes over the training steps per stream."),
     seed: int = typer.Option(0, "--seed", metavar="SEED",
                              help="Which training and held-out seeds, and the networks' seed."),
@@ -206,6 +206,10 @@ def probe(
                                           help="Train the agent.downsample variant of MDARQN: the crop mean-pooled "
                                                "KxK (2 or 3) before a trunk sized for it, an update in about half "
                                                "or 0.3 of the time (a named deviation; 1: the paper's full crop)."),
+    hand_weight: float = typer.Option(1.0, "--hand-weight", metavar="W",
+                                      help="Weigh each training step where a handshake is acceptable (with --target "
+                                           "best: where it is the best action) W times the others in the loss, "
+                                           "trading FPR for TPR (1: an unweighted mean)."),
     issue_probe: bool = typer.Option(False, "--issue-probe",
                                      help="The probe as issue 10 first specified it (the defaults before "
                                           "2026-12-23, every earlier probe figure): --steps 2400 --epochs 6 "
@@ -269,10 +273,12 @@ def probe(
         raise UserError(f"need --steps >= 32, --test-steps >= 1, --epochs >= 1 (got {steps}, {test_steps}, {epochs})")
     if not 0 <= shift <= 40:
         raise UserError(f"--shift must be 0-40 pixels (got {shift})")
+    if not 0 < hand_weight <= 100:
+        raise UserError(f"--hand-weight must be in (0, 100] (got {hand_weight})")
     cfg = simulated_config(config, overrides)
     report = run_probe(steps, test_steps, seed=seed, epochs=epochs, lr=lr, schedule=schedule, warmup=warmup,
                        shift=shift, target=target, input_norm=input_norm, model=model, attention=not no_attention,
-                       feature_norm=feature_norm, downsample=downsample, sim=cfg.env.sim,
+                       feature_norm=feature_norm, downsample=downsample, hand_weight=hand_weight, sim=cfg.env.sim,
                        progress=RichProgress(quiet or as_json))
     if quiet:
         emit(report, True)
@@ -287,6 +293,8 @@ def probe(
         fit = report["train_fit"]
         k = report["downsample"]
         pooled = f", the crop pooled {k}x{k}" if k > 1 else ""
+        w = report["hand_weight"]
+        weighted = f", hand-out steps weighted {w:g}" if w != 1 else ""
         rules = "\n".join(f"  {r}. {x['cue']:<17} {x['steps']:>5} steps  accuracy {_v(x['accuracy'])}"
                           f"  on training steps {_v(fit['per_rule'][r]['accuracy'])} ({fit['per_rule'][r]['steps']})"
                           for r, x in report["per_rule"].items())
@@ -306,7 +314,8 @@ def probe(
                    f"{report['target']} action{'s' if report['target'] == 'acceptable' else ''}"
                    f"{', inputs standardised' if report['input_norm'] else ''}"
                    f"{', trunk features normalised' if report['feature_norm'] else ''}"
-                   f"{pooled}), "
+                   f"{pooled}"
+                   f"{weighted}), "
                    f"{report['seconds']:.0f} s\n"
                    f"world: {world_text(report['world'])}")
 

@@ -98,7 +98,7 @@ from typing import Any
 import numpy as np
 
 from mdarqn_cli.config_sim import SimConfig
-from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, MODALITIES, N_ACTIONS
+from mdarqn_cli.constants import CROP, DEFAULT_DEPTH_MAX_MM, FRAMES, HANDSHAKE, MODALITIES, N_ACTIONS
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
 #: Training worlds come from here; the test's from calibration's held-out seeds.
@@ -326,9 +326,9 @@ def random_shift(x: Any, pixels: int, rng: np.random.Generator) -> Any:
 
 #: The probe's defaults (issue 10 item 5: its targets at its default size, within 15 minutes on 2 cores), chosen on a
 #: validation split and then run once per held-out seed (the module docstring, "The defaults"): 9,600 training
-#: steps, 4 passes (1,200 updates a stream), trained on the acceptable set, the grey frames standardised, MDARQN's
-#: crop pooled 3x3. The issue's own probe is `ISSUE_PROBE` (`env probe --issue-probe`).
-DEFAULT_TRAIN_STEPS, DEFAULT_EPOCHS = 9600, 4
+#: steps, 6 passes (1,800 updates a stream; 4 passes until 2026-12-24), trained on the acceptable set, the grey
+#: frames standardised, MDARQN's crop pooled 3x3. The issue's own probe is `ISSUE_PROBE` (`env probe --issue-probe`).
+DEFAULT_TRAIN_STEPS, DEFAULT_EPOCHS = 9600, 6
 DEFAULT_TARGET, DEFAULT_INPUT_NORM, DEFAULT_DOWNSAMPLE = "acceptable", True, 3
 #: The probe as issue 10 first specified it, the defaults before 2026-12-23: 2,400 steps, 6 passes, cross-entropy on
 #: the best action, the paper's [0, 1] input and its full crop. Every probe figure measured before that date is this.
@@ -366,18 +366,31 @@ def acceptable_mask(acceptable: list[list[int]]) -> np.ndarray:
     return mask
 
 
-def acceptable_nll(logits: Any, mask: Any) -> Any:
+def acceptable_nll(logits: Any, mask: Any, weight: Any = None) -> Any:
     """Mean of -log sum_{a in A} softmax(logits)_a = logsumexp(logits) - logsumexp(logits over A), the negative
-    log-probability that the softmax's choice is acceptable. With one acceptable action it is cross-entropy."""
+    log-probability that the softmax's choice is acceptable. With one acceptable action it is cross-entropy. With
+    `weight` [B], the weighted mean sum_i w_i nll_i / sum_i w_i (torch's `cross_entropy(weight=...)` convention)."""
     import torch
 
-    return (torch.logsumexp(logits, -1) - torch.logsumexp(logits.masked_fill(~mask, float("-inf")), -1)).mean()
+    nll = torch.logsumexp(logits, -1) - torch.logsumexp(logits.masked_fill(~mask, float("-inf")), -1)
+    return nll.mean() if weight is None else (weight * nll).sum() / weight.sum()
+
+
+def hand_weights(data: ProbeData, target: str, hand_weight: float) -> np.ndarray:
+    """[N] float32: `hand_weight` for each step that TPR counts as a positive, 1 elsewhere. A positive is a step
+    whose acceptable set holds the handshake (target "acceptable", Table I's TPR) or whose best action is the
+    handshake (target "best")."""
+    if target == "acceptable":
+        positive = acceptable_mask(data.acceptable)[:, HANDSHAKE]
+    else:
+        positive = np.asarray(data.best) == HANDSHAKE
+    return np.where(positive, np.float32(hand_weight), np.float32(1.0)).astype(np.float32)
 
 
 def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr: float, seed: int,
                  precision: str, shift: int = 0, target: str = "best", input_norm: bool = False,
                  schedule: str = "constant", warmup: int = 0, model: str = "mdarqn", attention: bool = True,
-                 feature_norm: bool = False, downsample: int = 1,
+                 feature_norm: bool = False, downsample: int = 1, hand_weight: float = 1.0,
                  advance: Callable[[int], None] | None = None) -> Any:
     """One stream (`model` "mdarqn", with or without `attention`, or the paper's MDQN baseline) trained on the
     oracle's labels with the last step's Q as logits (step 8 of MDARQN, MDQN's one): cross-entropy on the best
@@ -385,7 +398,8 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     is moved by a random offset of up to that many pixels (`random_shift`); `input_norm`: a grey stream standardises
     each frame (`networks.standardise_frames`); `feature_norm`: MDARQN's trunk features layer-normalised
     (`agent.feature_norm`); `downsample`: MDARQN's crop pooled k x k before a trunk sized for it
-    (`agent.downsample`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`)."""
+    (`agent.downsample`); Adam's learning rate follows `schedule` from `lr` (`learning_rate`); `hand_weight`: each
+    step that TPR counts as a positive weighs that much in the loss's mean (`hand_weights`; 1: an unweighted mean)."""
     import torch
 
     from mdarqn_cli.agent.networks import input_norm_for, make_stream
@@ -405,6 +419,9 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
     k = 0
     labels = torch.from_numpy(data.best)
     mask = torch.from_numpy(acceptable_mask(data.acceptable))
+    if not hand_weight > 0:
+        raise ValueError(f"hand_weight must be > 0, got {hand_weight}")
+    weight = None if hand_weight == 1 else torch.from_numpy(hand_weights(data, target, hand_weight))
     for _ in range(epochs):
         order = rng.permutation(n)
         for start in range(0, n - batch + 1, batch):
@@ -412,10 +429,13 @@ def train_stream(data: ProbeData, modality: str, *, epochs: int, batch: int, lr:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 x = random_shift(inputs(data.frames[modality], modality, idx), shift, shifts)
                 logits = _forward(net, data, modality, x).q[:, -1].float()
+            w = None if weight is None else weight[idx]
             if target == "acceptable":
-                loss = acceptable_nll(logits, mask[idx])
-            else:
+                loss = acceptable_nll(logits, mask[idx], w)
+            elif w is None:
                 loss = torch.nn.functional.cross_entropy(logits, labels[idx])
+            else:
+                loss = (w * torch.nn.functional.cross_entropy(logits, labels[idx], reduction="none")).sum() / w.sum()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             for group in opt.param_groups:
@@ -501,8 +521,9 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
           epochs: int = DEFAULT_EPOCHS, batch: int = 32, lr: float = 3e-4, schedule: str = "constant", warmup: int = 0,
           streams: tuple[str, ...] = MODALITIES, precision: str = "auto", shift: int = 0,
           target: str = DEFAULT_TARGET, input_norm: bool = DEFAULT_INPUT_NORM, model: str = "mdarqn",
-          attention: bool = True, feature_norm: bool = False, downsample: int | None = None, sim: dict | None = None,
-          workers: int = 2, progress: Callable[..., Any] | None = None) -> dict[str, Any]:
+          attention: bool = True, feature_norm: bool = False, downsample: int | None = None,
+          hand_weight: float = 1.0, sim: dict | None = None, workers: int = 2,
+          progress: Callable[..., Any] | None = None) -> dict[str, Any]:
     """Gather, train, score (the module docstring); returns the report of `mdarqn env probe --json`. `downsample`
     None: `default_downsample(model)`."""
 
@@ -515,6 +536,8 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
         raise ValueError(f"need train_steps >= batch ({batch}) and test_steps >= 1")
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if not hand_weight > 0:
+        raise ValueError(f"hand_weight must be > 0, got {hand_weight}")
     if schedule not in SCHEDULES or not lr > 0 or warmup < 0:
         raise ValueError(f"need lr > 0, warmup >= 0 and schedule in {SCHEDULES}, got {lr}, {warmup}, {schedule!r}")
     if model not in MODELS or (model == "mdqn" and (not attention or feature_norm or downsample != 1)):
@@ -545,7 +568,8 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
             net = train_stream(train, m, epochs=epochs, batch=batch, lr=lr, seed=seed * 100 + k,
                                precision=precision, shift=shift, target=target, input_norm=input_norm,
                                schedule=schedule, warmup=warmup, model=model, attention=attention,
-                               feature_norm=feature_norm, downsample=downsample, advance=b.advance)
+                               feature_norm=feature_norm, downsample=downsample, hand_weight=hand_weight,
+                               advance=b.advance)
             probs[m], ent = predict_with_attention(net, test, m, precision)
             entropy[m] = None if ent is None else round(float(ent.mean()), 4)
             fit_probs[m] = predict(net, fit, m, precision)
@@ -569,7 +593,7 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
         "precision": precision, "lr": lr, "schedule": schedule, "warmup": warmup, "shift_px": shift,
         "target": target, "input_norm": bool(input_norm), "model": model,
         "attention": bool(attention) and model == "mdarqn", "feature_norm": bool(feature_norm),
-        "downsample": int(downsample),
+        "downsample": int(downsample), "hand_weight": float(hand_weight),
         "world": SimConfig.from_dict(sim).deviations(), "seconds": round(time.monotonic() - t0, 1),
     })
     return report
