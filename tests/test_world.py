@@ -220,8 +220,8 @@ def test_the_ceiling_observer_who_reads_the_picture_agrees_with_the_oracle():
 
 @pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
-                    reason="the probe at its defaults: renders 10,200 steps, trains two streams (13-20 minutes on 2 "
-                           "cores, about 4 GB of memory): set MDARQN_SLOW=1")
+                    reason="the probe at its defaults: renders 10,200 steps, trains two streams (12-13 minutes on 2 "
+                           "cores with bf16 units, about 4 GB of memory): set MDARQN_SLOW=1")
 def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     """At smaller budgets (600 or 1,200 training steps, one stream) the probe did not beat the constant action on
     its 150 held-out steps (0.353 and 0.520 against 0.593); at the issue's first defaults it did (0.648 against

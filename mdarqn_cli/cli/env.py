@@ -227,10 +227,11 @@ def probe(
     """Can the project's own MDARQN streams learn this world's labels from its frames? Trains them supervised
     on the oracle's acceptable actions (with --target best, on its best one) and scores them on held-out seeds
     beside the best constant action. The check to run before a 14-day campaign (targets: accuracy >= 0.85, TPR
-    >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). Its defaults take 12-15
-    minutes on 2 cores and about 4 GB of memory. The pooled crop (four times the worlds in that time), the standardised
-    grey frames and the acceptable set are named deviations of the probe, not of any campaign (--issue-probe: the
-    probe as first specified; README "The probe's defaults" has both on held-out worlds). It also scores
+    >= 0.8, FPR <= 0.05, 0.25 above that constant; the report says which are missed). Its defaults took 13
+    minutes on 2 cores with bf16 units and 4.2 GB of memory. The pooled crop (four times the worlds in that time),
+    the standardised grey frames and the acceptable set are named deviations of the probe, not of any campaign
+    (--issue-probe: the probe as first specified; README "The probe's defaults" has both on held-out worlds). It also
+    scores
     each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far above
     its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
     report's "world" names what differs from the built-in world)."""

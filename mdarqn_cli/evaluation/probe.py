@@ -11,17 +11,28 @@ best constant action on the same steps, and which of issue 10's targets they mee
 TPR >= 0.8, FPR <= 0.05, 0.25 above that constant). Nothing here touches a campaign.
 
 **The defaults** (`DEFAULT_*`; issue 10 asks for its targets at the probe's default size, in <= 15 minutes on 2
-cores): 9,600 training steps, 4 passes (1,200 updates a stream), trained on the acceptable set, the grey frames
+cores): 9,600 training steps, 6 passes (1,800 updates a stream), trained on the acceptable set, the grey frames
 standardised, MDARQN's crop pooled 3x3. Each is a deviation of the probe, not of any campaign (campaigns keep the
 paper's network), and each is one measured before: the acceptable set because accuracy scores it and the best
 action never names "look", acceptable wherever someone near faces the robot or not; the standardised grey frames
 because the per-person shades otherwise leave the grey stream blind; the pooled crop because at the paper's size
 the streams underfit within the time (0.3 of the paper's update time lets them see four times the worlds).
 Chosen on a validation split (training seeds from 700,000, validation seeds from 850,000 on, never the held-out
-ones; the depth stream alone, fp32): 9,600 steps, 1,200 updates: 0.882 / TPR 0.876 / FPR 0.040 (4,800 steps, the
-same updates: 0.863 / 0.819 / 0.044). Then run once per held-out seed (README, "The probe's defaults"). Until
-2026-12-23 the defaults were `ISSUE_PROBE` (`--issue-probe`): 2,400 steps, 6 passes, the best action, the paper's
-[0, 1] input and full crop; every probe figure before that date is that probe.
+ones): first the depth stream alone, fp32 (9,600 steps, 1,200 updates: 0.882 / TPR 0.876 / FPR 0.040; 4,800
+steps, the same updates: 0.863 / 0.819 / 0.044), the defaults of 2026-12-23 (4 passes); then both streams fused,
+bf16, two initialisations each: 4 passes 0.875 / 0.771 / 0.014 and 0.885 / 0.895 / 0.032, 6 passes 0.910 / 0.848
+/ 0.016 and 0.905 / 0.848 / 0.010, so 6 passes since 2026-12-24. Then run once per held-out seed (README, "The
+probe's defaults"). Until 2026-12-23 the defaults were `ISSUE_PROBE` (`--issue-probe`): 2,400 steps, 6 passes, the
+best action, the paper's [0, 1] input and full crop; every probe figure before that date is that probe.
+
+`hand_weight` (`--hand-weight W`, default 1) weighs each training step that TPR counts as a positive (a handshake
+acceptable; with target "best", the best action) W times the others in the loss's mean (`hand_weights`), to trade
+FPR for TPR. Measured on the same validation split at 4 passes (one initialisation; both streams fused): W 1
+0.875 / 0.771 / 0.014, W 2 0.828 / 0.790 / 0.063, W 3 0.852 / 0.838 / 0.057: the depth stream's FPR rises to
+0.14-0.15 and the fused FPR past its target for a TPR within the noise of one initialisation, so W stays 1. An
+exponential moving average of the weights (decay 0.99, 0.995 or 0.998; one-off scripts, both initialisations)
+scored no better than the weights themselves: lower at 4 passes (fused accuracy 0.763-0.877 against 0.875 and
+0.885), within 0.002 in accuracy and up to 0.01 lower in TPR at 6 passes (0.998: 0.900 and 0.893). It is not an option.
 
 Adam's learning rate is `--lr` (default 3e-4) throughout (`--schedule constant`, the default), or decays to 0 along
 half a cosine (`cosine`), after a linear ramp over the first `--warmup` updates (default 0). Measured on a validation
