@@ -231,9 +231,8 @@ def probe(
     minutes on 2 cores with bf16 units and 4.2 GB of memory. The pooled crop (four times the worlds in that time),
     the standardised grey frames and the acceptable set are named deviations of the probe, not of any campaign
     (--issue-probe: the probe as first specified; README "The probe's defaults" has both on held-out worlds). It also
-    scores
-    each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far above
-    its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
+    scores each stream on its own training steps: below 0.85 there it underfits (more worlds will not help), far
+    above its held-out figure it overfits (more worlds would). With --config or --set, of that world variant (the
     report's "world" names what differs from the built-in world)."""
     from mdarqn_cli.errors import UserError
     from mdarqn_cli.evaluation.probe import (
