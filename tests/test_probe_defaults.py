@@ -43,8 +43,9 @@ def test_env_probe_runs_its_defaults_and_the_issue_s_probe_as_a_user_runs_them(t
     assert {k: default[k] for k in picked} == {k: DEFAULTS[k] for k in picked}
     issue = _probe(tmp_path, "--issue-probe")
     assert {k: issue[k] for k in picked} == {k: ISSUE[k] for k in picked}
-    both = _probe(tmp_path, "--issue-probe", "--input-norm", "--downsample", "2")
+    both = _probe(tmp_path, "--issue-probe", "--input-norm", "--downsample", "2", "--hand-weight", "2.5")
     assert {k: both[k] for k in picked} == {"target": "best", "input_norm": True, "downsample": 2}
+    assert both["hand_weight"] == 2.5 and default["hand_weight"] == issue["hand_weight"] == 1.0
     # 32 steps are two worlds of 25: the explicit --steps wins over either preset's
     assert default["train_steps"] == issue["train_steps"] == 50
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import sys
@@ -81,11 +80,3 @@ def test_cli_refuses_a_bad_hand_weight_in_one_line(tmp_path):
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.strip().splitlines() == ["error: --hand-weight must be in (0, 100] (got 0.0)"]
 
-
-def test_cli_reports_the_weight(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", "--steps", "32", "--test-steps", "8",
-                        "--epochs", "1", "--hand-weight", "2.5", "--json"], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    report = json.loads(r.stdout)
-    assert report["hand_weight"] == 2.5 and report["train_steps"] == 50 and report["updates_per_stream"] == 1

@@ -237,6 +237,21 @@ def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     assert set(r["per_stream"]) == {"gray", "depth"}
 
 
+def test_a_small_probe_learns_above_the_constant_baseline():
+    """Issue 10's "a small env probe run that learns above the constant baseline", in the default tier: the probe's
+    own gather, pooled depth stream and acceptable set, 1,200 training steps, 8 passes (296 updates), scored on 150
+    steps of held-out worlds (about 60 s). Measured on the validation split (seeds from 850,000, never these), three
+    initialisations at this size: 0.743-0.752 against 0.647 for the best constant action (TPR 0.38-0.61). This call
+    (bf16, 2026-12-24): 0.727 against 0.493, TPR 0.929, FPR 0.164."""
+    from mdarqn_cli.evaluation.probe import probe
+
+    r = probe(1200, 150, epochs=8, streams=("depth",))
+    assert r["train_steps"] == 1200 and r["test_steps"] == 150 and r["updates_per_stream"] == 296
+    assert r["accuracy"] >= r["best_constant_accuracy"] + 0.1
+    assert sum(c > 0 for c in r["chosen"]) >= 2  # not one action everywhere
+    assert r["tpr"] > 0  # it offers a hand where one is held out
+
+
 def test_the_probe_scores_each_rule_on_the_steps_it_decided():
     """Hand-made steps: rule 1 twice (one right), rule 6 once (right), no rule 3 step (None, not 0)."""
     import numpy as np
