@@ -117,7 +117,7 @@ def test_probe_trains_mdqn_as_a_user_runs_it(tmp_path):
 
 def test_probe_trains_a_pooled_stream_as_a_user_runs_it(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mdarqn_cli", "env", "probe", "--downsample", "3", "--steps", "32",
-                        "--test-steps", "2", "--epochs", "1"], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})
+                        "--test-steps", "2", "--epochs", "1", "--hand-weight", "2.5"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "per MDARQN stream" in r.stdout and "the crop pooled 3x3" in r.stdout
+    assert "per MDARQN stream" in r.stdout and "the crop pooled 3x3, hand-out steps weighted 2.5)" in r.stdout
