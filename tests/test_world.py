@@ -237,8 +237,12 @@ def test_the_probe_at_its_defaults_learns_above_the_constant_baseline():
     assert set(r["per_stream"]) == {"gray", "depth"}
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="a small probe: renders 1,350 steps, trains one stream (60-90 s on 2 cores; CI runs it "
+                           "beside the fault checks): set MDARQN_SLOW=1")
 def test_a_small_probe_learns_above_the_constant_baseline():
-    """Issue 10's "a small env probe run that learns above the constant baseline", in the default tier: the probe's
+    """Issue 10's "a small env probe run that learns above the constant baseline", run by CI: the probe's
     own gather, pooled depth stream and acceptable set, 1,200 training steps, 8 passes (296 updates), scored on 150
     steps of held-out worlds (about 60 s). Measured on the validation split (seeds from 850,000, never these), three
     initialisations at this size: 0.743-0.752 against 0.647 for the best constant action (TPR 0.38-0.61). This call
