@@ -559,16 +559,17 @@ def probe(train_steps: int = DEFAULT_TRAIN_STEPS, test_steps: int = 600, *, seed
 
         precision = "bf16" if cpu_has_bf16() else "fp32"
     t0 = time.monotonic()
-    # a pooled MDARQN stream's frames are kept as its trunk's input: a ninth of the pixels (`gather(prepare=...)`)
+    # a pooled MDARQN stream's frames are kept as its trunk's input: a ninth of the pixels (`gather(prepare=...)`);
+    # only the trained streams' frames are kept (one render gives both)
     prepare = ({m: (input_norm_for(m, input_norm), downsample) for m in streams}
                if model == "mdarqn" and downsample > 1 and not shift else None)
     n_train, n_test = -(-train_steps // episode), -(-test_steps // episode)
     bar = progress or (lambda *a, **k: nullcontext(SimpleNamespace(advance=lambda n=1: None)))
     with bar("probe: gather", total=(n_train + n_test) * episode) as b:
         train = gather([TRAIN_BASE + 1000 * seed + k for k in range(n_train)], episode, sim=sim,
-                       workers=workers, advance=b.advance, prepare=prepare)
+                       workers=workers, advance=b.advance, prepare=prepare, modalities=tuple(streams))
         test = gather(held_out_seeds(n_test, seed), episode, sim=sim, workers=workers, advance=b.advance,
-                      prepare=prepare)
+                      prepare=prepare, modalities=tuple(streams))
     updates = epochs * (len(train.best) // batch)
     fit = take(train, fit_subset(len(train.best), seed))
     probs: dict[str, np.ndarray] = {}
