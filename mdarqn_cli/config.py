@@ -97,6 +97,13 @@ class LearnConfig:
     gesture_cost: float = 0.0
 
 
+#: How an exploratory step picks its action (`policy.exploration`): "uniform", the paper's epsilon-greedy (V-D), or
+#: "cyclic", a named deviation (issue 11): wait, look, wave, handshake in turn by the day's step index, as the
+#: authors' released histories show their robot exploring on days 1-3 (FACTS.md: [503 502 502 502] of 2,009 steps
+#: on days 1 and 2, [155 155 155 155] of 620 on day 3; handshake success 0.17-0.24 on days 1-2).
+EXPLORATIONS: tuple[str, ...] = ("uniform", "cyclic")
+
+
 @dataclass
 class PolicyConfig:
     """Epsilon-greedy, annealed linearly over the campaign's interaction steps (paper V-D)."""
@@ -104,6 +111,10 @@ class PolicyConfig:
     epsilon_start: float = 1.0
     epsilon_end: float = 0.1
     anneal_steps: int = 28000
+    #: "uniform": the paper's uniformly random exploratory action. "cyclic": a named deviation (issue 11), wait,
+    #: look, wave, handshake in turn by the day's step index, as the authors' robot explored on days 1-3 of its
+    #: released histories (`EXPLORATIONS`; README "Exploring in turn").
+    exploration: str = "uniform"
 
 
 @dataclass
@@ -134,6 +145,15 @@ class SteeringConfig:
     x_thresholds: list[float] = field(default_factory=lambda: [39.6, 79.2, 118.8, 158.4])
     y_thresholds: list[float] = field(default_factory=lambda: [39.6, 79.2, 118.8, 158.4])
     stream: Literal["gray", "depth"] = "gray"
+    #: False: a named deviation (issue 11), the attention steers nothing and greedy steps turn as exploratory
+    #: steps do (below). An untrained network's near-uniform attention puts its mark in a random region, and each
+    #: greedy step turns the robot by up to 60 degrees (eq. 8) until the scene ends.
+    attention: bool = True
+    #: False: a named deviation (issue 11), no step turns towards a stimulus (paper V-B's non-greedy steering); with
+    #: `attention` false too the head never turns. On paper-sim's day 1 (cyclic exploration, 2.7 % of the steps
+    #: greedy) a hand was in view at 199 of 2,009 steps with the paper's steering and at 306 with the head never
+    #: turned, the share of the unrendered world (README "Exploring in turn, with a still head").
+    stimulus: bool = True
 
 
 @dataclass
@@ -325,6 +345,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(0 <= cfg.policy.epsilon_end <= cfg.policy.epsilon_start <= 1,
          "policy: expected 0 <= epsilon_end <= epsilon_start <= 1")
     need(cfg.policy.anneal_steps >= 1, "policy.anneal_steps: expected >= 1")
+    need(cfg.policy.exploration in EXPLORATIONS,
+         f"policy.exploration: expected one of {', '.join(EXPLORATIONS)}, got {cfg.policy.exploration!r}")
     need(cfg.reward.failure_penalty >= 0, "reward.failure_penalty: expected >= 0")
     need(0 <= cfg.learn.gesture_cost <= 1, "learn.gesture_cost: expected 0 to 1")
     for axis in ("x_thresholds", "y_thresholds"):

@@ -151,11 +151,12 @@ class DualStreamAgent:
         return fused, q_np, att_np
 
     def act(self, obs: dict[str, np.ndarray], epsilon: float, rng: np.random.Generator,
-            depth_max_mm: int = DEFAULT_DEPTH_MAX_MM) -> Decision:
+            depth_max_mm: int = DEFAULT_DEPTH_MAX_MM, cycle_step: int | None = None) -> Decision:
         """Epsilon-greedy on the fused step-8 Q-values of one observation (uint8 gray / uint16 depth
-        [8, 240, 320]), centre crop. The networks run whatever epsilon is, so Q and attention are logged."""
+        [8, 240, 320]), centre crop. The networks run whatever epsilon is, so Q and attention are logged.
+        `cycle_step`: explore with action `cycle_step mod 4` instead of a uniform draw (`epsilon_greedy`)."""
         fused, q, att = self.q_values({s: obs[s][None] for s in self.streams if s in obs}, depth_max_mm)
-        action, greedy = epsilon_greedy(fused[0], epsilon, rng)
+        action, greedy = epsilon_greedy(fused[0], epsilon, rng, cycle_step)
         return Decision(action=action, greedy=greedy, q_fused=fused[0], q={s: v[0] for s, v in q.items()},
                         attention={s: (None if v is None else v[0]) for s, v in att.items()})
 

@@ -6,6 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mdarqn_cli.config import EXPLORATIONS
+
+__all__ = ["EXPLORATIONS", "EpsilonSchedule", "epsilon_greedy", "greedy_action"]
+
 
 @dataclass(frozen=True)
 class EpsilonSchedule:
@@ -35,10 +39,15 @@ def greedy_action(q: np.ndarray, rng: np.random.Generator) -> int:
     return int(best[0]) if best.size == 1 else int(rng.choice(best))
 
 
-def epsilon_greedy(q_fused: np.ndarray, epsilon: float, rng: np.random.Generator) -> tuple[int, bool]:
-    """(action, greedy): with probability epsilon a uniformly random action (greedy False), else the
-    greedy action on q_fused [4] with random tie-breaking (greedy True). Always one uniform draw first."""
+def epsilon_greedy(q_fused: np.ndarray, epsilon: float, rng: np.random.Generator,
+                   cycle_step: int | None = None) -> tuple[int, bool]:
+    """(action, greedy): with probability epsilon an exploratory action (greedy False), else the greedy action
+    on q_fused [4] with random tie-breaking (greedy True). Always one uniform draw first. The exploratory action
+    is uniformly random (a second draw), or with `cycle_step` given, action `cycle_step mod 4` (no second draw:
+    `EXPLORATIONS`' "cyclic")."""
     q = np.asarray(q_fused).reshape(-1)
     if rng.random() < epsilon:
+        if cycle_step is not None:
+            return int(cycle_step) % q.shape[0], False
         return int(rng.integers(q.shape[0])), False
     return greedy_action(q, rng), True

@@ -17,7 +17,10 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
     """Yield one step record per step of `steps`, with the observation it was decided on under "_obs".
 
     Greedy steps steer by the attention mark of the configured stream (eq. 7-8); exploratory steps look
-    towards a stimulus. A logged-only recorded world dictates its logged action.
+    towards a stimulus. A logged-only recorded world dictates its logged action. With `policy.exploration`
+    "cyclic" an exploratory step's action is `t mod 4`, t the day's step index (`policy.EXPLORATIONS`); with
+    `steering.attention` False greedy steps turn as exploratory ones, with `steering.stimulus` False those keep
+    the orientation.
     """
     from mdarqn_cli.agent import steering
 
@@ -26,21 +29,24 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
     thresholds = (cfg.steering.x_thresholds, cfg.steering.y_thresholds)
     for t in steps:
         eps = float(epsilon(t))
-        decision = agent.act(obs, eps, rng, depth_max_mm=cfg.depth_max_mm)
+        decision = agent.act(obs, eps, rng, depth_max_mm=cfg.depth_max_mm,
+                             cycle_step=t if cfg.policy.exploration == "cyclic" else None)
         action, greedy = decision.action, decision.greedy
         if info.get("logged_only"):
             action, greedy = int(info["logged_action"]), False
         att = steering_maps(decision.attention, cfg.steering.stream)
         mark = None
-        if greedy and att is not None:
+        if greedy and att is not None and cfg.steering.attention:
             mark = steering.attention_mark(att[-1])
             new = steering.next_position(steering.indicators(mark, thresholds), position)
             yaw, pitch = steering.omega(new, position)
             position = new
             # image x grows rightwards and y downwards; the robot's yaw > 0 turns left and pitch > 0 looks up
             turn = (-yaw, -pitch)
-        else:
+        elif cfg.steering.stimulus:
             turn = stimulus_turn(info.get("stimuli"), fov)
+        else:
+            turn = (0.0, 0.0)
         env.steer(*turn)
         nxt, reward, terminated, truncated, nxt_info = env.step(action)
         outcome = (nxt_info.get("outcome") or {}).get("handshake")

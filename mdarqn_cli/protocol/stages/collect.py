@@ -38,7 +38,7 @@ from mdarqn_cli.errors import StageFailed
 from mdarqn_cli.protocol.atomic import write_json
 from mdarqn_cli.protocol.checkpoint import collect_resume_point
 from mdarqn_cli.protocol.crashpoints import crash_point
-from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim
+from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_slice
 from mdarqn_cli.seeding import episode_seed, rng_for
 
 NAME = "collect"
@@ -51,8 +51,11 @@ CHECKPOINT = "checkpoint.json"
 def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
     from dataclasses import asdict
 
-    return {**agent_slice(cfg), "policy": asdict(cfg.policy), "reward": asdict(cfg.reward),
-            "steering": asdict(cfg.steering), "env": asdict(cfg.env), "episode_steps": cfg.collect.episode_steps,
+    policy = asdict(cfg.policy)
+    if policy["exploration"] == "uniform":  # the paper's: fingerprints from before the key existed still hold
+        del policy["exploration"]
+    return {**agent_slice(cfg), "policy": policy, "reward": asdict(cfg.reward), "steering": steering_slice(cfg),
+            "env": asdict(cfg.env), "episode_steps": cfg.collect.episode_steps,
             "steps": cfg.steps_on(day), "global_step": cfg.steps_before(day)}
 
 

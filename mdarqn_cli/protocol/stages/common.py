@@ -30,6 +30,15 @@ def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
             "precision": resolved_precision(cfg), "device": cfg.device}
 
 
+def steering_slice(cfg: CampaignConfig) -> dict[str, Any]:
+    """The steering config the collect and evaluate stages depend on (paper V-B)."""
+    steering = asdict(cfg.steering)
+    for key in ("attention", "stimulus"):
+        if steering[key]:  # the paper's steering: fingerprints from before the key existed still hold
+            del steering[key]
+    return steering
+
+
 def resolved_precision(cfg: CampaignConfig) -> str:
     """`auto` is bf16 where the processor has bf16 matrix units, fp32 otherwise (issue 6)."""
     if cfg.precision != "auto":

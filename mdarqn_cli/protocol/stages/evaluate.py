@@ -17,7 +17,14 @@ import numpy as np
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
 from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, per_label, table1_metrics, tied_choices
-from mdarqn_cli.protocol.stages.common import AGENT_STATE, agent_slice, load_agent, make_sim, steering_maps
+from mdarqn_cli.protocol.stages.common import (
+    AGENT_STATE,
+    agent_slice,
+    load_agent,
+    make_sim,
+    steering_maps,
+    steering_slice,
+)
 from mdarqn_cli.seeding import episode_seed, rng_for
 
 NAME = "evaluate"
@@ -28,7 +35,7 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {**agent_slice(cfg), "evaluate": asdict(cfg.evaluate), "env_sim": dict(cfg.env.sim),
-            "steering": asdict(cfg.steering), "episode_steps": cfg.collect.episode_steps,
+            "steering": steering_slice(cfg), "episode_steps": cfg.collect.episode_steps,
             "reward": asdict(cfg.reward)}
 
 
