@@ -113,7 +113,7 @@ class PolicyConfig:
     anneal_steps: int = 28000
     #: "uniform": the paper's uniformly random exploratory action. "cyclic": a named deviation (issue 11), wait,
     #: look, wave, handshake in turn by the day's step index, as the authors' robot explored on days 1-3 of its
-    #: released histories (`EXPLORATIONS`; README "Exploring in turn").
+    #: released histories (`EXPLORATIONS`; README "Exploring in turn, with a still head").
     exploration: str = "uniform"
 
 

@@ -104,3 +104,21 @@ def test_with_neither_steering_the_head_never_turns(tmp_path):
 
     assert len(poses) == 12  # the reset pose at every step: straight ahead, head at its neutral pitch
     assert all(p == {"yaw": 0.0, "pitch": SimConfig().neutral_pitch_rad} for p in poses), poses
+
+
+@pytest.mark.parametrize("overrides, named", [
+    ([], []),
+    (["policy.exploration=cyclic"], ["exploring wait, look, wave, handshake in turn"]),
+    (["steering.attention=false"], ["no attention steering"]),
+    (["steering.stimulus=false"], ["no turn towards a stimulus"]),
+    (["policy.exploration=cyclic", "steering.attention=false", "steering.stimulus=false"],
+     ["exploring wait, look, wave, handshake in turn", "a head that never turns"]),
+])
+def test_the_summary_names_the_deviations(overrides, named):
+    from pathlib import Path
+
+    from mdarqn_cli.report.rundata import RunData
+    from mdarqn_cli.report.summary import paper_setting_differences
+
+    run = RunData(root=Path("x"), config=resolve("paper", overrides=overrides).to_dict(), days=[])
+    assert paper_setting_differences(run) == named

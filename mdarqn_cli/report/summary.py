@@ -67,6 +67,15 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"the crop pooled {k}x{k} before a smaller trunk")
     if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
         out.append("streams fused by their handshake AUC")
+    if run.get("policy.exploration", "uniform") != "uniform":
+        out.append("exploring wait, look, wave, handshake in turn")
+    attention, stimulus = run.get("steering.attention", True), run.get("steering.stimulus", True)
+    if not attention and not stimulus:
+        out.append("a head that never turns")
+    elif not attention and run.model == "mdarqn":
+        out.append("no attention steering")
+    elif not stimulus:
+        out.append("no turn towards a stimulus")
     return out
 
 
