@@ -150,3 +150,21 @@ def assert_reward_ties_agree(run: Path, day: int = 1) -> int:
     free = test_set_baselines(run / "testset" / "testset.mcap")["untied"]
     assert (free["steps"] if free else 0) == len(recs) - tied_steps
     return n
+
+
+def assert_gesture_ranking_agrees_with_labels(test_metrics: dict) -> None:
+    """An evaluate stage's `test` metrics: each network's gesture ranking is well formed and agrees with its
+    greedy choices where only waiting is right (`per_label`'s "W:W"), computed apart from it: a gesture whose median
+    lead over waiting is above 0 there beats waiting on at least half of those steps, so waiting is chosen on at
+    most half of them."""
+    for name, m in test_metrics.items():
+        gr = m["gesture_ranking"]
+        assert set(gr) == {"look", "wave"}, name
+        for g, r in gr.items():
+            assert r["auc"] is None or 0.0 <= r["auc"] <= 1.0, (name, g)
+            assert r["lead_spread"] is not None and r["lead_spread"] >= 0.0, (name, g)
+            if r["lead_spread"] == 0.0:  # one lead at every step: the two kinds tie
+                assert r["auc"] in (None, 0.5), (name, g)
+            wait_only = m["per_label"].get("W:W")
+            if wait_only is not None and r["lead_wait_only"] is not None and r["lead_wait_only"] > 0:
+                assert wait_only["actions"][0] <= wait_only["steps"] / 2, (name, g)

@@ -9,7 +9,12 @@ import sys
 from pathlib import Path
 
 import yaml
-from cli import assert_per_label_agrees_with_table1, assert_ranking_agrees_with_greedy, assert_reward_ties_agree
+from cli import (
+    assert_gesture_ranking_agrees_with_labels,
+    assert_per_label_agrees_with_table1,
+    assert_ranking_agrees_with_greedy,
+    assert_reward_ties_agree,
+)
 from safetensors.torch import load_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,6 +55,9 @@ def test_mdqn_depth_campaign_trains_mdqn(tmp_path):
     assert m["test"]["fused"]["handshake_ranking"] == m["test"]["depth"]["handshake_ranking"]
     assert_ranking_agrees_with_greedy(m["test"])
     assert_per_label_agrees_with_table1(m["test"])
+    assert_gesture_ranking_agrees_with_labels(m["test"])
+    # one stream: the gesture leads pass through the fusion unchanged too
+    assert m["test"]["fused"]["gesture_ranking"] == m["test"]["depth"]["gesture_ranking"]
     assert_reward_ties_agree(run)
     # a failed handshake costs the configured penalty
     from mdarqn_cli.data.logs import InteractionLogReader

@@ -17,7 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from cli import assert_per_label_agrees_with_table1, assert_ranking_agrees_with_greedy, assert_reward_ties_agree
+from cli import (
+    assert_gesture_ranking_agrees_with_labels,
+    assert_per_label_agrees_with_table1,
+    assert_ranking_agrees_with_greedy,
+    assert_reward_ties_agree,
+)
 from PIL import Image
 
 from mdarqn_cli.errors import UserError
@@ -528,8 +533,10 @@ def test_report_of_a_real_smoke_campaign(tmp_path):
     assert evaluation_table(run).row("1")["Accuracy"] == (f"{acc:.3f}" if acc is not None else "n/a")
     assert_ranking_agrees_with_greedy(metrics["test"])
     assert_per_label_agrees_with_table1(metrics["test"])
+    assert_gesture_ranking_agrees_with_labels(metrics["test"])
     assert_reward_ties_agree(tmp_path / "smoke")
     assert "Handshake ranking per day" in page.read_text() and "Accuracy per label" in page.read_text()
+    assert "Gesture ranking per day" in page.read_text()
     html = page.read_text()
     for ref in referenced_files(html):
         assert (page.parent / ref).is_file(), ref

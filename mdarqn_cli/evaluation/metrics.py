@@ -1,7 +1,8 @@
 """Table I metrics (paper VI): accuracy, TPR and FPR with handshake as the positive class; how well a network's
 handshake values rank the steps where a handshake is acceptable (`handshake_ranking`), which shows a learnt cue
 before the greedy policy acts on it (issue 11); the accuracy on each kind of label (`per_label`), which shows
-which labels hold the accuracy down; and how many wrong choices are gestures the reward cannot tell from waiting
+which labels hold the accuracy down; whether the look and wave values tell where a gesture is right from where
+only waiting is (`gesture_ranking`); and how many wrong choices are gestures the reward cannot tell from waiting
 (`tied_choices`)."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, HANDSHAKE, N_ACTIONS, WAIT
+from mdarqn_cli.constants import ACTION_LETTERS, ACTIONS, HANDSHAKE, LOOK, N_ACTIONS, WAIT, WAVE
 
 
 def table1_metrics(chosen: Sequence[int], acceptable: Sequence[Sequence[int]]) -> dict[str, float | int | None]:
@@ -95,6 +96,34 @@ def handshake_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dic
             "margin_acceptable": float(np.median(margin[pos])) if pos.any() else None,
             "margin_other": float(np.median(margin[~pos])) if (~pos).any() else None,
             "offer_precision": offer_precision(margin, pos)}
+
+
+def gesture_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dict[str, dict[str, float | None]]:
+    """What Q-values [N, 4] have learnt of the gesture labels (issue 11), as `handshake_ranking` asks of the handshake:
+    for look and for wave, the gesture's lead over waiting, Q(s, a) - Q(s, wait), on the steps where the gesture is
+    acceptable against the steps where only waiting is:
+
+    - auc: `rank_auc` of the lead, those two kinds of steps (0.5: the values cannot tell them apart; None where
+      either is absent; the other steps are left out);
+    - lead_acceptable / lead_wait_only: the median lead over each kind (None where there are none);
+    - lead_spread: the standard deviation of the lead over all N steps (None for N = 0). A stream whose gesture values
+      are waiting's less a constant (e.g. a gesture cost) everywhere has a spread near 0 and an AUC near 0.5: it
+      sees nothing of what a gesture earns, and the greedy choice among wait, look and wave is that constant's sign.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 2 or q.shape[0] != len(acceptable):
+        raise ValueError("q and acceptable differ in length")
+    wait_only = np.array([set(a) == {WAIT} for a in acceptable], dtype=bool)
+    out: dict[str, dict[str, float | None]] = {}
+    for name, a in (("look", LOOK), ("wave", WAVE)):
+        lead = q[:, a] - q[:, WAIT]
+        right = np.array([a in set(acc) for acc in acceptable], dtype=bool)
+        kinds = right | wait_only
+        out[name] = {"auc": rank_auc(lead[kinds], right[kinds]),
+                     "lead_acceptable": float(np.median(lead[right])) if right.any() else None,
+                     "lead_wait_only": float(np.median(lead[wait_only])) if wait_only.any() else None,
+                     "lead_spread": float(lead.std()) if lead.size else None}
+    return out
 
 
 #: The share of the handshake-acceptable steps at which `offer_precision` lets a ranking offer a hand: the demo's

@@ -32,6 +32,7 @@ from mdarqn_cli.report.tables import (
     collection_table,
     day_state,
     evaluation_table,
+    gesture_table,
     label_table,
     learning_table,
     members_table,
@@ -154,7 +155,8 @@ def campaign_sections(run: RunData, out: Path) -> list[Section]:
                                        "entropy against uniform, the share of the LSTM's gates saturated, and "
                                        "each layer's update/weight ratio."))
     secs.append(learn)
-    ev = Section("Evaluation (paper VI, Table I metrics per day)", [evaluation_table(run), ranking_table(run)])
+    ev = Section("Evaluation (paper VI, Table I metrics per day)",
+                 [evaluation_table(run), ranking_table(run), gesture_table(run)])
     labels = label_table(run)
     if len(labels.columns) > 1:  # days evaluated before the accuracy per label was recorded have none
         ev.blocks.append(labels)

@@ -184,6 +184,9 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
     cue = handshake_cue(run)
     if cue:
         detail.append(cue)
+    gestures = gesture_cue(run)
+    if gestures:
+        detail.append(gestures)
     veto = fusion_veto(run)
     if veto:
         detail.append(veto)
@@ -198,6 +201,42 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
             f"{LEARNED_OVER_DAY_1:+.2f} over day 1; the report's 'Signs of learning' show whether the network "
             "tells its states apart, and `mdarqn env reward-probe` with this campaign's config what a learner that "
             "sees perfectly reaches under its protocol.")
+
+
+#: A stream's gesture values are "waiting's less a constant" where the lead Q(s, gesture) - Q(s, wait) varies by less
+#: than this over the test set (`evaluation.metrics.gesture_ranking`'s lead_spread), for look and for wave: a hundredth
+#: of a successful handshake's reward. Fixed before it was measured, not tuned.
+CONSTANT_LEAD_SPREAD = 0.01
+
+
+def gesture_cue(run: RunData) -> str | None:
+    """What the streams have learnt of the gesture labels, on the last evaluated day that recorded it: the best
+    stream's look AUC (where a look is right against where only waiting is; `evaluation.metrics.gesture_ranking`),
+    and which streams' look and wave values are waiting's less a constant at every test step (lead spread below
+    `CONSTANT_LEAD_SPREAD`). None when no evaluated day recorded it."""
+    for rec in reversed(run.days):
+        test = (rec.evaluate or {}).get("test") or {}
+        ranks = {m: v["gesture_ranking"] for m, v in test.items() if m != "fused" and v.get("gesture_ranking")}
+        if ranks:
+            break
+    else:
+        return None
+    looks = {m: r["look"]["auc"] for m, r in ranks.items() if r.get("look", {}).get("auc") is not None}
+    parts = []
+    if looks:
+        m = max(looks, key=looks.get)
+        parts.append(f"the gesture labels (the best stream's look AUC, where a look is right against where only "
+                     f"waiting is, 0.5 blind): {fmt(looks[m])} ({m}) on day {rec.day}")
+    flat = [m for m, r in ranks.items()
+            if all((r.get(g) or {}).get("lead_spread") is not None and r[g]["lead_spread"] < CONSTANT_LEAD_SPREAD
+                   for g in ("look", "wave"))]
+    if flat:
+        spreads = ", ".join(f"{m} {fmt(ranks[m]['look']['lead_spread'])} / {fmt(ranks[m]['wave']['lead_spread'])}"
+                            for m in flat)
+        parts.append(f"on day {rec.day} the look and wave values of the {' and '.join(flat)} stream"
+                     f"{'s' if len(flat) > 1 else ''} are waiting's less a constant at every test step (the leads' "
+                     f"spread, look / wave: {spreads}), blind to what a gesture earns")
+    return "; ".join(parts) or None
 
 
 def handshake_cue(run: RunData) -> str | None:

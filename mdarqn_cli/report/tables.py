@@ -236,6 +236,34 @@ def ranking_table(run: RunData) -> Table:
     return Table("Handshake ranking per day", cols, rows, note)
 
 
+def gesture_table(run: RunData) -> Table:
+    """Per day and stream: whether the look and wave values lead waiting's where the gesture is right, against
+    where only waiting is (`evaluation.metrics.gesture_ranking`): the gesture labels' counterpart of
+    `ranking_table`."""
+    cols = ["Day"] + [f"{m} {g} {c}" for m in run.streams for g in ("look", "wave")
+                      for c in ("AUC", "lead (right / only wait)", "lead spread")]
+
+    def cells(ev: dict[str, Any]) -> list[str]:
+        out = []
+        for m in run.streams:
+            rk = (ev.get("test", {}).get(m) or {}).get("gesture_ranking") or {}
+            for g in ("look", "wave"):
+                r = rk.get(g) or {}
+                out += [fmt(r.get("auc")), f"{fmt(r.get('lead_acceptable'))} / {fmt(r.get('lead_wait_only'))}",
+                        fmt(r.get("lead_spread"))]
+        return out
+
+    rows = per_evaluated_day(run, len(cols), cells)
+    note = ("Lead: Q(s, gesture) - Q(s, wait) of the stream's step-8 values, its median over the test steps where "
+            "the gesture is acceptable and over those where only waiting is; AUC: the chance that a random step "
+            "of the first kind has a larger lead than one of the second (0.5: the values cannot tell a person to "
+            "greet from nobody to engage); spread: the lead's standard deviation over all test steps. A spread "
+            "near 0 with an AUC near 0.5 is a stream whose look and wave values are waiting's less a constant at "
+            "every step (a gesture cost, say): it has learnt nothing of what a gesture earns, and the greedy choice "
+            "among wait, look and wave is that constant's sign everywhere. n/a: evaluated before this was recorded.")
+    return Table("Gesture ranking per day", cols, rows, note)
+
+
 def _sim_rules_by_label() -> dict[str, str]:
     """The simulated world's oracle rules (envs/sim/task.py, the paper's Fig. 3 cases) behind each label key."""
     from mdarqn_cli.envs.sim.task import RULE_NAMES, RULES

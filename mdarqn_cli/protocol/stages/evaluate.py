@@ -1,7 +1,8 @@
 """Stage `evaluate`: the day's network on the held-out test set and in live trials (paper VI, Table I).
 
 Accuracy, TPR and FPR of the greedy fused action and of each stream alone on the test set, with how well each
-one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins) and its
+one's handshake values rank the handshake-acceptable steps (`handshake_ranking`: AUC and median margins), whether
+its look and wave values lead waiting's where a gesture is right (`gesture_ranking`), and its
 accuracy on each kind of label (`per_label`: which labels hold the accuracy down) and its wrong choices that
 the reward cannot tell from waiting (`reward_ties`, where the test set recorded them); the handshake
 ratio of the greedy policy acting live (epsilon 0, attention steering) in held-out simulated scenes,
@@ -16,7 +17,14 @@ import numpy as np
 
 from mdarqn_cli.config import CampaignConfig
 from mdarqn_cli.constants import HANDSHAKE
-from mdarqn_cli.evaluation.metrics import handshake_ranking, handshake_ratio, per_label, table1_metrics, tied_choices
+from mdarqn_cli.evaluation.metrics import (
+    gesture_ranking,
+    handshake_ranking,
+    handshake_ratio,
+    per_label,
+    table1_metrics,
+    tied_choices,
+)
 from mdarqn_cli.protocol.stages.common import (
     AGENT_STATE,
     agent_slice,
@@ -74,6 +82,7 @@ def test_set_metrics(ctx, agent) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     q_all = {k: np.concatenate(qs) if qs else np.zeros((0, 4)) for k, qs in q_by.items()}
     chosen = {k: [int(a) for a in q.argmax(1)] for k, q in q_all.items()}
     metrics = {k: {**table1_metrics(chosen[k], acceptable), "handshake_ranking": handshake_ranking(q, acceptable),
+                   "gesture_ranking": gesture_ranking(q, acceptable),
                    "per_label": per_label(chosen[k], acceptable, best)} for k, q in q_all.items()}
     if all("reward_ties" in (r.get("extra") or {}) for r in records):  # test sets made before FORMAT 3 lack them
         ties = [r["extra"]["reward_ties"] for r in records]
