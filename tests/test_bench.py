@@ -15,16 +15,15 @@ import torch
 from mdarqn_cli.agent.networks import make_stream
 from mdarqn_cli.bench.reference import reference_q
 from mdarqn_cli.bench.run import SECTIONS
-from mdarqn_cli.hardware import cpu_has_bf16
 
 
 def _positive(x) -> bool:
     return isinstance(x, int | float) and math.isfinite(x) and x > 0
 
 
-@pytest.mark.skipif(not cpu_has_bf16() and os.environ.get("MDARQN_SLOW") != "1",
-                    reason="bench --quick also times the bf16 learner and decisions, emulated on a CPU without bf16 "
-                           "matrix units (about a minute here); set MDARQN_SLOW=1")
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="bench --quick times every section (30-40 s with bf16 units, about a minute where bf16 is "
+                           "emulated); set MDARQN_SLOW=1 (CI runs it)")
 def test_bench_quick_writes_every_section(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
     env = {**os.environ, "MUJOCO_GL": "egl"}
