@@ -94,7 +94,7 @@ def test_gesture_table_and_the_summary_name_a_stream_blind_to_what_a_gesture_ear
     cue = gesture_cue(run)
     # the best look AUC is the depth stream's; only the grey stream is flat in both gestures (depth's look varies)
     assert "0.750 (depth) on day 2" in cue
-    assert "of the gray stream are waiting's less a constant" in cue and "depth stream" not in cue
+    assert "of the gray stream are waiting's shifted by a constant" in cue and "depth stream" not in cue
     assert f"gray {flat:.3f} / {flat:.3f}" in cue
 
 

@@ -107,9 +107,9 @@ def gesture_ranking(q: np.ndarray, acceptable: Sequence[Sequence[int]]) -> dict[
       either is absent; the other steps are left out);
     - lead_acceptable / lead_wait_only: the median lead over each kind (None where there are none);
     - lead_spread: the standard deviation of the lead over all N steps (None for N = 0). A stream whose gesture values
-      are waiting's less a constant (e.g. a gesture cost) everywhere has a spread far below that constant: whatever
-      order its tiny variations give the AUC, the greedy choice among wait, look and wave is that constant's sign at
-      every step, and nothing of what a gesture earns has been learnt.
+      are waiting's shifted by a constant everywhere (less a gesture cost, say) has a spread far below that
+      constant: whatever order its tiny variations give the AUC, the greedy choice among wait, look and wave is
+      that constant's sign at every step, and nothing of what a gesture earns has been learnt.
     """
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 2 or q.shape[0] != len(acceptable):

@@ -203,16 +203,16 @@ def learning_verdict(run: RunData, base: dict[str, Any] | None) -> str | None:
             "sees perfectly reaches under its protocol.")
 
 
-#: A stream's gesture values are "waiting's less a constant" where the lead Q(s, gesture) - Q(s, wait) varies by less
-#: than this over the test set (`evaluation.metrics.gesture_ranking`'s lead_spread), for look and for wave: a hundredth
-#: of a successful handshake's reward. Fixed before it was measured, not tuned.
+#: A stream's gesture values are "waiting's shifted by a constant" where the lead Q(s, gesture) - Q(s, wait) varies
+#: by less than this over the test set (`evaluation.metrics.gesture_ranking`'s lead_spread), for look and for wave: a
+#: hundredth of a successful handshake's reward. Fixed before it was measured, not tuned.
 CONSTANT_LEAD_SPREAD = 0.01
 
 
 def gesture_cue(run: RunData) -> str | None:
     """What the streams have learnt of the gesture labels, on the last evaluated day that recorded it: the best
     stream's look AUC (where a look is right against where only waiting is; `evaluation.metrics.gesture_ranking`),
-    and which streams' look and wave values are waiting's less a constant at every test step (lead spread below
+    and which streams' look and wave values are waiting's shifted by a constant at every test step (lead spread below
     `CONSTANT_LEAD_SPREAD`). None when no evaluated day recorded it."""
     for rec in reversed(run.days):
         test = (rec.evaluate or {}).get("test") or {}
@@ -234,8 +234,8 @@ def gesture_cue(run: RunData) -> str | None:
         spreads = ", ".join(f"{m} {fmt(ranks[m]['look']['lead_spread'])} / {fmt(ranks[m]['wave']['lead_spread'])}"
                             for m in flat)
         parts.append(f"on day {rec.day} the look and wave values of the {' and '.join(flat)} stream"
-                     f"{'s' if len(flat) > 1 else ''} are waiting's less a constant at every test step (the leads' "
-                     f"spread, look / wave: {spreads}), blind to what a gesture earns")
+                     f"{'s' if len(flat) > 1 else ''} are waiting's shifted by a constant at every test step (the "
+                     f"leads' spread, look / wave: {spreads}), blind to what a gesture earns")
     return "; ".join(parts) or None
 
 

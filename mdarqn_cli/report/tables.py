@@ -258,10 +258,10 @@ def gesture_table(run: RunData) -> Table:
             "the gesture is acceptable and over those where only waiting is; AUC: the chance that a random step "
             "of the first kind has a larger lead than one of the second (0.5: the values cannot tell a person to "
             "greet from nobody to engage); spread: the lead's standard deviation over all test steps. A spread "
-            "far below the leads' medians is a stream whose look and wave values are waiting's less a constant at "
-            "every step (a gesture cost, say): whatever order its tiny variations give the AUC, the greedy choice "
-            "among wait, look and wave is that constant's sign everywhere, and it has learnt nothing of what a "
-            "gesture earns. n/a: evaluated before this was recorded.")
+            "far below the leads' medians is a stream whose look and wave values are waiting's shifted by a "
+            "constant at every step (less a gesture cost, say): whatever order its tiny variations give the AUC, "
+            "the greedy choice among wait, look and wave is that constant's sign everywhere, and it has learnt "
+            "nothing of what a gesture earns. n/a: evaluated before this was recorded.")
     return Table("Gesture ranking per day", cols, rows, note)
 
 
