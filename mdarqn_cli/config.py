@@ -95,6 +95,11 @@ class LearnConfig:
     #: nothing the robot does changes the next frames (nobody to engage), the paper's reward ties waiting with a
     #: gesture and noise breaks the tie; the cost breaks it toward waiting, the label there.
     gesture_cost: float = 0.0
+    #: 1: the paper's one-step target (eq. 1). n > 1: a named deviation (issue 11, README "n-step returns"):
+    #: y = the next m <= n logged rewards, discounted, + gamma^m max Q_target(s_{i+m}) (m stops at the day's or
+    #: episode's end), so a look or a wave is credited with the handshake it leads to within n steps rather than
+    #: only through yesterday's value of the next frames, which stays flat while no hand pays.
+    n_step: int = 1
 
 
 #: How an exploratory step picks its action (`policy.exploration`): "uniform", the paper's epsilon-greedy (V-D), or
@@ -338,6 +343,7 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
          "agent.downsample: only for model mdarqn (the MDQN baseline keeps the authors' full-resolution layers)")
     need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,
          f"augment.max_shift: expected >= 0 pixels (or null: anywhere in the frame), got {cfg.augment.max_shift}")
+    need(cfg.learn.n_step >= 1, f"learn.n_step: expected >= 1 (1: the paper's one-step target), got {cfg.learn.n_step}")
     need(cfg.learn.target_sync_every >= 0,
          f"learn.target_sync_every: expected >= 0 (0: once a day), got {cfg.learn.target_sync_every}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):

@@ -9,6 +9,14 @@ Per minibatch of (s, a, r, s'):
     deviation `optimizer: adam` (issue 11; the authors' later SocialDQN used Adam 2.5e-4), one Adam step
     (DQNAdam).
 
+With `learn.n_step` n > 1 (a named deviation, issue 11: Sutton & Barto ch. 7; Rainbow's n = 3) the batch carries
+the experience's next n rewards and actions and y is an n-step return (`n_step_return`):
+
+    y_t   = sum_{k<m} gamma^k r'_{i+k} + gamma^m * max_a' Q_target,t(s_{i+m}, a')   (m <= n: the day or episode ends)
+
+with r' the learning reward of each step (`learning_reward`), so a look's target holds the handshake it led to a
+few steps later, not only yesterday's value of the next frames.
+
 Huber with delta 1 is exactly "TD error clipped to [-1, 1]": its gradient is clip(delta, -1, 1).
 loss_steps="all" uses all 8 steps of MDARQN (authors' DARQN code), "last" step 8 only; MDQN has one.
 
@@ -41,6 +49,21 @@ def learning_reward(r: torch.Tensor, a: torch.Tensor, gesture_cost: float = 0.0)
         return r
     gesture = (a.unsqueeze(-1) == torch.tensor(GESTURES, device=a.device)).any(-1)
     return r - float(gesture_cost) * gesture.to(r.dtype)
+
+
+def n_step_return(r_seq: torch.Tensor, a_seq: torch.Tensor, n_steps: torch.Tensor, gamma: float,
+                  gesture_cost: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """(G [B], gamma^m [B]) of an n-step return (`learn.n_step`): G = sum_{k<m} gamma^k r'_k over the first m =
+    `n_steps` entries of the rewards `r_seq` [B, n] and actions `a_seq` [B, n], r' = `learning_reward` (the gesture
+    cost charged per step), and the discount of the bootstrap term, so y = G + gamma^m max_a' Q_target(s_{i+m})."""
+    r_seq = r_seq.float()
+    k = torch.arange(r_seq.shape[1], device=r_seq.device)
+    live = k.unsqueeze(0) < n_steps.to(r_seq.device).view(-1, 1)
+    r = learning_reward(r_seq.flatten(), a_seq.to(r_seq.device).flatten(), gesture_cost).view_as(r_seq)
+    powers = torch.tensor(float(gamma), dtype=torch.float64, device=r_seq.device) ** k.double()
+    g = (r.double() * powers * live.double()).sum(-1)
+    discount = torch.tensor(float(gamma), dtype=torch.float64, device=r_seq.device) ** n_steps.double().to(r_seq.device)
+    return g.float(), discount.float()
 
 
 class TwoBufferOptimizer(torch.optim.Optimizer):
@@ -214,13 +237,17 @@ class StreamLearner:
         return q_next.max(dim=-1).values
 
     def td_target(self, r: torch.Tensor, s_next: torch.Tensor | None = None,
-                  q_next_max: torch.Tensor | None = None) -> torch.Tensor:
-        """y [B, T] = r + gamma * max_a' Q_target,t(s', a'), from s' or from given max_a' Q_target values."""
+                  q_next_max: torch.Tensor | None = None, discount: torch.Tensor | None = None) -> torch.Tensor:
+        """y [B, T] = r + gamma * max_a' Q_target,t(s', a'), from s' or from given max_a' Q_target values;
+        with `discount` [B] (an n-step return's gamma^m) in place of gamma."""
         if q_next_max is None:
             if s_next is None:
                 raise ValueError("td_target needs s_next or q_next_max")
             q_next_max = self.target_max_q(s_next)
-        return r.float().unsqueeze(1) + self.gamma * q_next_max.to(self.device, torch.float32)
+        q_next_max = q_next_max.to(self.device, torch.float32)
+        if discount is None:
+            return r.float().unsqueeze(1) + self.gamma * q_next_max
+        return r.float().unsqueeze(1) + discount.to(self.device, torch.float32).unsqueeze(1) * q_next_max
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One minibatch update; batch: "s", "s_next" float [B, 8, 198, 198], "a" int64 [B], "r" float [B] (the
@@ -228,7 +255,8 @@ class StreamLearner:
 
         Instead of "s_next" the batch may carry "q_next_max" [B, T]: `target_max_q` of the same s', computed
         earlier with the same target weights (the learn stage's per-experience cache). With gamma = 0
-        neither is needed.
+        neither is needed. With "r_seq", "a_seq", "n_steps" (`ReplayMemory.n_step`; then s' is step i + m) y is
+        the n-step return (`n_step_return`).
 
         Returns td_loss (the summed Huber loss minimised), mean_abs_td (|delta| averaged over the terms),
         clipped_fraction (terms with |delta| > 1), mean_max_q (max_a Q(s, a) at step 8, batch mean) and
@@ -237,6 +265,10 @@ class StreamLearner:
         s = batch["s"].to(self.device)
         a = batch["a"].to(self.device, torch.int64)
         r = learning_reward(batch["r"].to(self.device, torch.float32), a, self.gesture_cost)
+        discount = None
+        if "r_seq" in batch and self.gamma > 0:
+            r, discount = n_step_return(batch["r_seq"].to(self.device), batch["a_seq"].to(self.device),
+                                        batch["n_steps"].to(self.device), self.gamma, self.gesture_cost)
         self.online.train()
         with self.autocast():
             out = self.online(s)
@@ -244,7 +276,7 @@ class StreamLearner:
         q_sa = q.gather(-1, a.view(-1, 1, 1).expand(-1, q.shape[1], 1)).squeeze(-1)  # [B, T]
         # With gamma = 0 the target network's term vanishes: skip its forward pass.
         if self.gamma > 0:
-            y = self.td_target(r, batch.get("s_next"), batch.get("q_next_max"))
+            y = self.td_target(r, batch.get("s_next"), batch.get("q_next_max"), discount)
         else:
             y = r.float().unsqueeze(1).expand_as(q_sa)
         if self.loss_steps == "last":

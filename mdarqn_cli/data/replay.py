@@ -46,6 +46,8 @@ class ReplayMemory:
         self._readers: list[InteractionLogReader | None] = []
         self._records: list[list[dict]] = []
         self._experiences: list[np.ndarray] = []
+        #: Per added log, whether each step has a successor (is an experience): where an n-step return stops.
+        self._has_next: list[np.ndarray] = []
         self._plans: list[AugmentationPlan] = []
         self._cache: OrderedDict[tuple[int, int, str], np.ndarray] = OrderedDict()
         self._rows = np.zeros((0, 5), dtype=np.int64)  # log, step, x0, y0, mirror
@@ -69,6 +71,9 @@ class ReplayMemory:
         self._readers.append(reader)
         self._records.append(records)
         self._experiences.append(experience_steps(records))
+        has_next = np.zeros(len(records), dtype=bool)
+        has_next[self._experiences[-1]] = True
+        self._has_next.append(has_next)
         self._plans.append(plan)
         self._rebuild()
 
@@ -136,6 +141,28 @@ class ReplayMemory:
         r = self._rows[np.asarray(rows, dtype=np.int64)]
         return {"log": r[:, 0], "step": r[:, 1], "x0": r[:, 2], "y0": r[:, 3], "mirror": r[:, 4].astype(bool)}
 
+    def n_step(self, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+        """The next `n` steps of each row's experience, for an n-step return (`learn.n_step`, a named deviation):
+        "r_seq" float32 [B, n] and "a_seq" int64 [B, n], the rewards and actions of steps i, i + 1, ...;
+        "n_steps" int64 [B], how many of them the return sums (m <= n: it stops where the day or episode ends,
+        at the last step with a successor), so that s' is step i + m. Entries past m are 0."""
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        info = self.rows(rows)
+        b = len(info["log"])
+        out = {"r_seq": np.zeros((b, n), np.float32), "a_seq": np.zeros((b, n), np.int64),
+               "n_steps": np.ones(b, np.int64)}
+        for j, (k, i) in enumerate(zip(info["log"].tolist(), info["step"].tolist(), strict=True)):
+            records, has_next = self._records[k], self._has_next[k]
+            m = 1
+            while m < n and has_next[i + m]:
+                m += 1
+            for t in range(m):
+                out["r_seq"][j, t] = records[i + t]["reward"]
+                out["a_seq"][j, t] = records[i + t]["action"]
+            out["n_steps"][j] = m
+        return out
+
     def _frames(self, log: int, step: int, modality: str) -> np.ndarray:
         key = (log, step, modality)
         hit = self._cache.get(key)
@@ -155,14 +182,17 @@ class ReplayMemory:
         return frames
 
     def batch(self, rows: np.ndarray, modalities: tuple[str, ...] = MODALITIES,
-              parts: tuple[str, ...] = ("s", "s_next"), depth_max_mm: int | None = None) -> dict[str, np.ndarray]:
+              parts: tuple[str, ...] = ("s", "s_next"), depth_max_mm: int | None = None,
+              n_step: int = 1) -> dict[str, np.ndarray]:
         """Minibatch (s, a, r, s') for `rows`: raw [B, 8, 198, 198] crops, one box and mirror per row
         applied to s and s' alike (paper V-E), "a" int64 [B], "r" float32 [B].
 
         `parts` picks which states to decode: the learn stage asks for s' only for experiences whose
         target values it has not computed yet (decoding is most of the sampler's cost). With
         `depth_max_mm` the states come as float32 network input instead (`augment.to_network_input`'s
-        values), cut, scaled and converted in one pass per frame."""
+        values), cut, scaled and converted in one pass per frame. With `n_step` n > 1 the batch also holds
+        `n_step(rows, n)`'s arrays and s' is step i + m, m = "n_steps" (the state an n-step return bootstraps from).
+        """
         if not set(parts) <= {"s", "s_next"}:
             raise ValueError(f"parts must be among ('s', 's_next'), got {parts}")
         info = self.rows(rows)
@@ -171,13 +201,17 @@ class ReplayMemory:
         out: dict[str, np.ndarray] = {"a": np.array([r["action"] for r in recs], np.int64),
                                       "r": np.array([r["reward"] for r in recs], np.float32)}
         x0, y0, mirror = info["x0"], info["y0"], info["mirror"]
+        ahead = np.ones(len(steps), np.int64)
+        if n_step > 1:
+            out.update(self.n_step(rows, n_step))
+            ahead = out["n_steps"]
         for m in modalities:
             if m not in MODALITIES:
                 raise ValueError(f"unknown modality {m!r}")
         # Row by row, each step's modalities one after the other: a step's grey and depth frames share the
         # log's chunks, so the reader decompresses each chunk once (modality by modality, twice: bench).
         for b, (k, i) in enumerate(zip(logs, steps, strict=True)):
-            for part, shift in (("s", 0), ("s_next", 1)):
+            for part, shift in (("s", 0), ("s_next", int(ahead[b]))):
                 if part not in parts:
                     continue
                 for m in modalities:

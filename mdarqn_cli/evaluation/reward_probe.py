@@ -97,9 +97,9 @@ def fitted_q_with_se(memory: list[tuple[State, int, float, State]], target: dict
     square root of their number (NaN where the memory holds fewer than two). A lead of one action over another
     smaller than about twice the root of their squared errors is a tie that the day's sample breaks."""
     sums: dict[tuple[State, int], list[float]] = defaultdict(lambda: [0.0, 0.0, 0.0])
-    for s, a, r, s2 in memory:
+    for s, a, r, s2, *discount in memory:  # an n-step entry carries its own discount gamma^m
         nxt = target.get(s2)
-        y = r + gamma * (float(nxt.max()) if nxt is not None else 0.0)
+        y = r + (discount[0] if discount else gamma) * (float(nxt.max()) if nxt is not None else 0.0)
         acc = sums[(s, a)]
         acc[0] += y
         acc[1] += 1.0
@@ -114,6 +114,25 @@ def fitted_q_with_se(memory: list[tuple[State, int, float, State]], target: dict
         else:
             se.setdefault(s, np.full(N_ACTIONS, np.nan))
     return q, se
+
+
+def n_step_entries(steps: list[tuple[State, int, float, State, bool]], n: int,
+                   gamma: float) -> list[tuple[State, int, float, State] | tuple[State, int, float, State, float]]:
+    """A day's (s, a, r, s', continues) steps as the memory's entries: (s, a, r, s') for n = 1 (eq. 1); for n > 1
+    (`learn.n_step`, as the network's learner: `learner.n_step_return`) (s, a, G, s_{i+m}, gamma^m), G the next m
+    <= n rewards discounted, m stopping where the scene does not continue or the day ends."""
+    if n <= 1:
+        return [step[:4] for step in steps]
+    out = []
+    for i, (s, a, _, _, _) in enumerate(steps):
+        g, m = 0.0, 0
+        while True:
+            g += gamma ** m * steps[i + m][2]
+            m += 1
+            if m >= n or not steps[i + m - 1][4] or i + m >= len(steps):
+                break
+        out.append((s, a, g, steps[i + m - 1][3], gamma ** m))
+    return out
 
 
 def backups_per_day(cfg: Any) -> int:
@@ -188,12 +207,18 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
             n = cfg.steps_on(day)
             seeds = train_seeds(run, day)
             hands = [0, 0]
+            steps: list[tuple[State, int, float, State, bool]] = []
+            previous = None
             for info, a, r, nxt in walk(env, seeds, n, episode, choose):
-                memory.append((perceived_state(info, detail), a, r - cost * (a in GESTURES),
-                               perceived_state(nxt, detail)))
+                if steps:  # the last step continues into this one unless the walk reset the scene in between
+                    steps[-1] = (*steps[-1][:4], info is previous)
+                steps.append((perceived_state(info, detail), a, r - cost * (a in GESTURES),
+                              perceived_state(nxt, detail), False))
+                previous = nxt
                 if a == HANDSHAKE:
                     hands[0] += 1
                     hands[1] += r > 0
+            memory.extend(n_step_entries(steps, int(cfg.learn.n_step), float(cfg.learn.gamma)))
             memory = memory[-int(cfg.learn.replay_capacity):]
             for _ in range(backups_per_day(cfg)):
                 q, se = fitted_q_with_se(memory, q, float(cfg.learn.gamma))
