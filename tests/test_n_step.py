@@ -131,3 +131,17 @@ def test_reward_probe_entries_by_hand() -> None:
     # fitted Q uses each entry's own discount: Q(1, L) = 0.5 + 0.25 x max target(3) = 0.5 + 0.25 x 4 = 1.5
     q = fitted_q(n_step_entries(steps, 3, 0.5), {(3,): np.array([4.0, 0.0, 0.0, 0.0])}, gamma=0.5)
     assert q[(1,)][1] == pytest.approx(1.5)
+
+
+def test_reward_probe_explores_in_turn_as_the_campaign() -> None:
+    """With `policy.exploration` cyclic and epsilon 1 every collected step is exploratory and takes action t mod 4,
+    t the day's step index: exactly one handshake per 4 steps (9 of 38: t = 3, 7, ..., 35), on every day."""
+    from mdarqn_cli.config import resolve
+    from mdarqn_cli.evaluation.reward_probe import run_once
+
+    sets = ["days=2", "collect.steps_per_day=[38]", "evaluate.test_steps=8", "evaluate.live_steps=4",
+            "policy.epsilon_end=1.0", "collect.episode_steps=25"]
+    cyclic = run_once(resolve("learncheck", overrides=[*sets, "policy.exploration=cyclic"]), test_steps=8)
+    assert [d["collected_offered"] for d in cyclic["days"]] == [9, 9]
+    uniform = run_once(resolve("learncheck", overrides=sets), test_steps=8)
+    assert [d["collected_offered"] for d in uniform["days"]] != [9, 9]  # a uniform draw (seeded): 10 and 11 here

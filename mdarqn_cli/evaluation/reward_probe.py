@@ -17,12 +17,14 @@ config:
 
 - collect `collect.steps_per_day`, in scenes of `collect.episode_steps`, epsilon-greedy on the fused
   values with the campaign's linear anneal over all steps so far (`policy.*`; greedy ties broken at random,
-  as the agent's `greedy_action` does); unrendered, so exploratory steps do not turn the head toward what
-  moves as the campaign's stimulus steering does (paper V-B);
+  as the agent's `greedy_action` does; an exploratory action uniform, or with `policy.exploration` "cyclic"
+  the day's step index mod 4, as the campaign's); unrendered, so exploratory steps do not turn the head toward
+  what moves as the campaign's stimulus steering does (paper V-B);
 - keep the last `learn.replay_capacity` experiences;
 - fitted Q iteration (eq. 1 with the target fixed between copies): Q(s, a) = the mean over the memory's
   experiences (s, a, r, s') of r + gamma * max_a' Q_target(s', a'), r less `learn.gesture_cost` for a look or a
-  wave as the campaign's learner charges it (`agent.learner.learning_reward`). One copy a day, the paper's
+  wave as the campaign's learner charges it (`agent.learner.learning_reward`); with `learn.n_step` n > 1 the
+  n-step return of the network's learner instead (`n_step_entries`). One copy a day, the paper's
   update_target stage: one backup a day; with `learn.target_sync_every` N > 0 one backup per N of the day's
   `passes * mini_buffer / minibatch` updates;
 - evaluate the greedy policy on a held-out test walk under the test set's uniform behaviour policy
@@ -183,6 +185,7 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
     behaviour = np.random.default_rng([TEST_BEHAVIOUR_SEED, seed])
     n_test = int(test_steps or cfg.evaluate.test_steps)
     cost = float(cfg.learn.gesture_cost)
+    cyclic = cfg.policy.exploration == "cyclic"
     try:
         test = [(perceived_state(i, detail), list(i["oracle"]["acceptable"]), int(i["rule"]))
                 for i, _, _, _ in walk(env, held_out_seeds(16, seed), n_test, episode,
@@ -196,12 +199,15 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
         for day in range(1, cfg.days + 1):
             frozen = {s: v.copy() for s, v in q.items()}
 
+            day_step = 0
+
             def choose(info: dict, frozen: dict = frozen) -> int:
-                nonlocal clock
+                nonlocal clock, day_step
                 eps = schedule(clock)
                 clock += 1
-                if rng.random() < eps:
-                    return int(rng.integers(N_ACTIONS))
+                day_step += 1
+                if rng.random() < eps:  # `policy.exploration` "cyclic": action t mod 4, t the day's step index
+                    return (day_step - 1) % N_ACTIONS if cyclic else int(rng.integers(N_ACTIONS))
                 return greedy_action(frozen.get(perceived_state(info, detail), np.zeros(N_ACTIONS)), rng)
 
             n = cfg.steps_on(day)
