@@ -100,6 +100,15 @@ class LearnConfig:
     #: episode's end), so a look or a wave is credited with the handshake it leads to within n steps rather than
     #: only through yesterday's value of the next frames, which stays flat while no hand pays.
     n_step: int = 1
+    #: "none": an n-step return sums the next m <= n logged rewards whatever the actions were. "exploratory": a named
+    #: deviation (issue 11, README "n-step returns cut at exploration"; Watkins's Q(lambda), Sutton and Barto
+    #: 12.10): m also stops before the first later step whose action was exploratory, so the return is the greedy
+    #: policy's, not the exploring one's (exploring in turn, a wave is always followed by a handshake).
+    n_step_cut: str = "none"
+
+
+#: Where an n-step return stops besides the day's or episode's end (`learn.n_step_cut`).
+N_STEP_CUTS: tuple[str, ...] = ("none", "exploratory")
 
 
 #: How an exploratory step picks its action (`policy.exploration`): "uniform", the paper's epsilon-greedy (V-D), or
@@ -344,6 +353,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,
          f"augment.max_shift: expected >= 0 pixels (or null: anywhere in the frame), got {cfg.augment.max_shift}")
     need(cfg.learn.n_step >= 1, f"learn.n_step: expected >= 1 (1: the paper's one-step target), got {cfg.learn.n_step}")
+    need(cfg.learn.n_step_cut in N_STEP_CUTS,
+         f"learn.n_step_cut: expected one of {', '.join(N_STEP_CUTS)}, got {cfg.learn.n_step_cut!r}")
     need(cfg.learn.target_sync_every >= 0,
          f"learn.target_sync_every: expected >= 0 (0: once a day), got {cfg.learn.target_sync_every}")
     for k in ("replay_capacity", "mini_buffer", "passes", "minibatch", "checkpoint_every"):

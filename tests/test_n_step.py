@@ -52,6 +52,61 @@ def test_the_next_steps_stop_at_the_episode_end(memory: ReplayMemory) -> None:
         memory.n_step(rows, 0)
 
 
+#: One episode of 8 steps (experiences 0-6); steps 0, 3 and 7 explored, the others greedy.
+CUT_GREEDY = [False, True, True, False, True, True, True, False]
+
+
+@pytest.fixture(scope="module")
+def cut_memory(tmp_path_factory: pytest.TempPathFactory) -> ReplayMemory:
+    path = tmp_path_factory.mktemp("nstepcut") / "day1.mcap"
+    write_log(path, 1, [0] * 8, greedy=CUT_GREEDY)
+    mem = ReplayMemory(capacity=100)
+    mem.add_day(path, make_plan(np.arange(8), augment=False, rng=np.random.default_rng(0)))
+    yield mem
+    mem.close()
+
+
+def test_the_cut_stops_before_an_exploratory_step(cut_memory: ReplayMemory) -> None:
+    """`learn.n_step_cut` exploratory (Watkins's cut), n = 3, by hand: step 0 sums steps 0-2 (1 and 2 greedy);
+    step 1 stops before step 3 (explored): m = 2; step 2 likewise: m = 1; step 3 sums 3-5 (its own action may be
+    exploratory); step 5 stops at the episode's end (m = 2); step 6 is its last experience (m = 1). Without the
+    cut steps 1 and 2 sum three steps."""
+    rows = np.array([_row(cut_memory, s) for s in (0, 1, 2, 3, 5, 6)])
+    assert cut_memory.n_step(rows, 3, "exploratory")["n_steps"].tolist() == [3, 2, 1, 3, 2, 1]
+    assert cut_memory.n_step(rows, 3)["n_steps"].tolist() == [3, 3, 3, 3, 2, 1]
+    np.testing.assert_array_equal(cut_memory.n_step(rows[1:3], 3, "exploratory")["r_seq"],
+                                  np.array([[0.1, 0.2, 0.0], [0.2, 0.0, 0.0]], np.float32))
+    # s' is step i + m: grey frame 8 (i + m) for steps 1 and 2 is step 3's, 24
+    b = cut_memory.batch(rows[1:3], ("gray",), parts=("s_next",), n_step=3, n_step_cut="exploratory")
+    assert b["s_next_gray"][:, 0, 0, 0].tolist() == [24, 24]
+    with pytest.raises(ValueError, match="cut"):
+        cut_memory.n_step(rows, 3, "greedy")
+
+
+def test_a_day_with_the_cut_learns_from_other_targets(cut_memory: ReplayMemory) -> None:
+    """The same seeded day with and without the cut: the losses differ (steps 1 and 2's returns do), and each
+    update's cached bootstrap values are the target's max over the cut return's s_{i+m}."""
+    def day(cut: str) -> tuple[LearningDay, list[float]]:
+        agent = DualStreamAgent(model="mdqn", seed=4, precision="fp32", streams=("depth",))
+        d = LearningDay(agent, cut_memory, passes=3, mini_buffer=7, minibatch=7, rng=np.random.default_rng(2),
+                        depth_max_mm=4000, prefetch=False, n_step=3, n_step_cut=cut)
+        return d, [out["depth"]["td_loss"] for out in d.run()]
+
+    cut, cut_losses = day("exploratory")
+    _, plain_losses = day("none")
+    assert cut_losses != plain_losses
+    ref = MDQNStream()
+    ref.load_state_dict(cut.agent.learners["depth"].target.state_dict())
+    rows = np.arange(len(cut_memory))
+    nxt = cut_memory.batch(rows, ("depth",), parts=("s_next",), depth_max_mm=4000, n_step=3, n_step_cut="exploratory")
+    with torch.no_grad():
+        want = ref(torch.from_numpy(nxt["s_next_depth"])).q.max(dim=-1).values.numpy()
+    np.testing.assert_allclose(cut.cache.get("depth", rows), want, rtol=1e-6, atol=1e-7)
+    with pytest.raises(ValueError, match="n_step_cut"):
+        LearningDay(cut.agent, cut_memory, passes=1, mini_buffer=2, minibatch=1, rng=np.random.default_rng(0),
+                    depth_max_mm=4000, n_step=3, n_step_cut="all")
+
+
 def test_n_step_return_by_hand() -> None:
     # gamma 0.5, cost 0.25 on looks and waves. Row 1: rewards 1, 0, 2 after wait, look, handshake, m = 3:
     # G = 1 + 0.5 (0 - 0.25) + 0.25 x 2 = 1.375, discount 0.125. Row 2: m = 1, a wave with reward 0: G = -0.25,
@@ -116,6 +171,11 @@ def test_the_key_is_validated_fingerprinted_and_named() -> None:
     assert config_slice(resolve(None, overrides=["learn.n_step=4"]), 1)["learn"]["n_step"] == 4
     with pytest.raises(ConfigError, match="learn.n_step"):
         resolve(None, overrides=["learn.n_step=0"])
+    assert "n_step_cut" not in config_slice(resolve(None, overrides=["learn.n_step=4"]), 1)["learn"]
+    cut = resolve(None, overrides=["learn.n_step=4", "learn.n_step_cut=exploratory"])
+    assert config_slice(cut, 1)["learn"]["n_step_cut"] == "exploratory"
+    with pytest.raises(ConfigError, match="learn.n_step_cut"):
+        resolve(None, overrides=["learn.n_step_cut=greedy"])
 
 
 def test_reward_probe_entries_by_hand() -> None:
@@ -131,6 +191,10 @@ def test_reward_probe_entries_by_hand() -> None:
     # fitted Q uses each entry's own discount: Q(1, L) = 0.5 + 0.25 x max target(3) = 0.5 + 0.25 x 4 = 1.5
     q = fitted_q(n_step_entries(steps, 3, 0.5), {(3,): np.array([4.0, 0.0, 0.0, 0.0])}, gamma=0.5)
     assert q[(1,)][1] == pytest.approx(1.5)
+    # cut before an exploratory step (the last one here): step 2's return stops at itself, the others are as above
+    cut = n_step_entries(steps, 3, 0.5, greedy=[False, True, True, False])
+    assert cut == [((1,), 1, 0.5, (3,), 0.25), ((2,), 3, 1.0, (3,), 0.5), ((4,), 0, 0.5, (5,), 0.5),
+                   ((5,), 0, 0.25, (6,), 0.5)]
 
 
 def test_reward_probe_explores_in_turn_as_the_campaign() -> None:

@@ -16,13 +16,16 @@ YY, XX = np.mgrid[0:240, 0:320]
 DEPTH_PATTERN = (XX * 100 + YY).astype(np.uint16)  # each pixel says where it is: 100 x + y
 
 
-def write_log(path: Path, day: int, episodes: list[int], depth_only: bool = False) -> None:
-    """One log; step i's grey frame k is the constant (8 i + k) mod 256, so s and s' are told apart."""
+def write_log(path: Path, day: int, episodes: list[int], depth_only: bool = False,
+              greedy: list[bool] | None = None) -> None:
+    """One log; step i's grey frame k is the constant (8 i + k) mod 256, so s and s' are told apart. Every
+    action is logged as exploratory unless `greedy` gives each step's flag."""
     with InteractionLogWriter(path, {"day": str(day)}) as w:
         for i, ep in enumerate(episodes):
             gray = np.stack([np.full((240, 320), (8 * i + k) % 256, np.uint8) for k in range(8)])
             depth = np.stack([DEPTH_PATTERN] * 8)
-            w.write_step({"day": day, "step": i, "episode": ep, "action": i % 4, "greedy": False,
+            w.write_step({"day": day, "step": i, "episode": ep, "action": i % 4,
+                          "greedy": bool(greedy[i]) if greedy is not None else False,
                           "reward": float(i) / 10, "logged_only": False},
                          None if depth_only else gray, depth)
 

@@ -571,6 +571,8 @@ def test_the_summary_names_every_deviation_of_paper_sim():
     assert paper_setting_differences(run("paper", "learn.target_sync_every=40")) == ["target copied every 40 updates"]
     assert paper_setting_differences(run("paper", "learn.gesture_cost=0.03")) == ["gestures cost the learner 0.03"]
     assert paper_setting_differences(run("paper", "learn.n_step=4")) == ["4-step returns"]
+    assert paper_setting_differences(run("paper", "learn.n_step=4", "learn.n_step_cut=exploratory")) == [
+        "4-step returns cut at exploration"]
     assert paper_setting_differences(run("paper", "learn.replay_capacity=14000")) == [
         "a replay memory of 14,000 experiences"]
     assert paper_setting_differences(run("paper", "learn.replay_capacity=420")) == []  # scaled down, as quick's

@@ -23,7 +23,8 @@ look one step further ahead per day (fitted Q iteration with one iteration a day
 
 `n_step` n > 1 is a named deviation (issue 11): y is an n-step return (`learner.n_step_return`): the rewards of
 the experience's next m <= n logged steps, discounted, plus gamma^m max_a' Q_target(s_{i+m}); the cache holds the
-bootstrap values of s_{i+m}, one per row as before.
+bootstrap values of s_{i+m}, one per row as before. With `n_step_cut` "exploratory" (a named deviation) m also
+stops before the first later step whose logged action was exploratory (`ReplayMemory.n_step`).
 
 `state()` / `load_state()` hold everything a bit-exact resume needs: the agent's own `state()` (online,
 target, optimizer) beside the day's update counter, current mini buffer, generator and target cache.
@@ -89,24 +90,27 @@ class TargetCache:
 
 
 def fill_targets(agent, memory, cache: TargetCache, rows: np.ndarray, streams: list[str], depth_max_mm: int,
-                 batch: int = 25, n_step: int = 1) -> int:
+                 batch: int = 25, n_step: int = 1, n_step_cut: str = "none") -> int:
     """Compute max_a' Q_target(s') for the rows among `rows` the cache lacks: their s' decoded in memory
     order (neighbouring rows share the log's chunks) and run through each stream's target network in
     minibatches of `batch`. Returns how many rows were added."""
     need = cache.missing(rows)  # ascending row ids: log by log, step by step
     for lo in range(0, need.size, batch):
         part = need[lo:lo + batch]
-        nxt = memory.batch(part, tuple(streams), parts=("s_next",), depth_max_mm=depth_max_mm, n_step=n_step)
+        nxt = memory.batch(part, tuple(streams), parts=("s_next",), depth_max_mm=depth_max_mm, n_step=n_step,
+                           n_step_cut=n_step_cut)
         for m in streams:
             cache.fill(part, m, agent.target_max_q(m, torch.from_numpy(nxt[f"s_next_{m}"])).cpu().numpy())
         cache.mark(part)
     return int(need.size)
 
 
-def decode(memory, rows: np.ndarray, streams: list[str], depth_max_mm: int, n_step: int = 1) -> dict[str, np.ndarray]:
+def decode(memory, rows: np.ndarray, streams: list[str], depth_max_mm: int, n_step: int = 1,
+           n_step_cut: str = "none") -> dict[str, np.ndarray]:
     """s of every row as float32 network input, with a and r (and, for n > 1, the next n steps' rewards and
     actions). Touches the memory only (prefetch thread)."""
-    return memory.batch(rows, tuple(streams), parts=("s",), depth_max_mm=depth_max_mm, n_step=n_step)
+    return memory.batch(rows, tuple(streams), parts=("s",), depth_max_mm=depth_max_mm, n_step=n_step,
+                        n_step_cut=n_step_cut)
 
 
 def assemble(agent, cache: TargetCache, rows: np.ndarray, raw: dict[str, np.ndarray],
@@ -125,11 +129,11 @@ def assemble(agent, cache: TargetCache, rows: np.ndarray, raw: dict[str, np.ndar
 
 
 def minibatch(memory, agent, cache: TargetCache, rows: np.ndarray, streams: list[str],
-              depth_max_mm: int, n_step: int = 1) -> dict[str, dict]:
+              depth_max_mm: int, n_step: int = 1, n_step_cut: str = "none") -> dict[str, dict]:
     """The update's batch for `rows` on its own: the cache first filled for them, then s decoded."""
     if agent.gamma > 0:
-        fill_targets(agent, memory, cache, rows, streams, depth_max_mm, n_step=n_step)
-    return assemble(agent, cache, rows, decode(memory, rows, streams, depth_max_mm, n_step), streams)
+        fill_targets(agent, memory, cache, rows, streams, depth_max_mm, n_step=n_step, n_step_cut=n_step_cut)
+    return assemble(agent, cache, rows, decode(memory, rows, streams, depth_max_mm, n_step, n_step_cut), streams)
 
 
 class LearningDay:
@@ -140,12 +144,14 @@ class LearningDay:
 
     def __init__(self, agent, memory, *, passes: int, mini_buffer: int, minibatch: int,
                  rng: np.random.Generator, depth_max_mm: int, prefetch: bool = True,
-                 target_sync_every: int = 0, n_step: int = 1) -> None:
+                 target_sync_every: int = 0, n_step: int = 1, n_step_cut: str = "none") -> None:
         if target_sync_every < 0:
             raise ValueError(f"target_sync_every must be >= 0, got {target_sync_every}")
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
-        self.n_step = int(n_step)
+        if n_step_cut not in ("none", "exploratory"):
+            raise ValueError(f"n_step_cut must be 'none' or 'exploratory', got {n_step_cut!r}")
+        self.n_step, self.n_step_cut = int(n_step), n_step_cut
         self.agent, self.memory = agent, memory
         self.streams = list(agent.streams)
         self.mini_buffer, self.batch, self.depth_max_mm = mini_buffer, minibatch, depth_max_mm
@@ -193,14 +199,14 @@ class LearningDay:
                 if agent.gamma > 0 and (k == 0 or not cache.known[rows[fill_from:self.per_pass * b]].all()):
                     # a new mini buffer, a resume inside a pass, or a copied target
                     fill_targets(agent, memory, cache, rows[fill_from:self.per_pass * b], streams,
-                                 self.depth_max_mm, b, n_step=self.n_step)
+                                 self.depth_max_mm, b, n_step=self.n_step, n_step_cut=self.n_step_cut)
                 mb_rows = rows[k * b:(k + 1) * b]
                 raw = (ahead.result() if ahead is not None
-                       else decode(memory, mb_rows, streams, self.depth_max_mm, self.n_step))
+                       else decode(memory, mb_rows, streams, self.depth_max_mm, self.n_step, self.n_step_cut))
                 ahead = None
                 if pool is not None and k + 1 < self.per_pass and self.updates + 1 < self.total:
                     ahead = pool.submit(decode, memory, rows[(k + 1) * b:(k + 2) * b], streams, self.depth_max_mm,
-                                        self.n_step)
+                                        self.n_step, self.n_step_cut)
                 out = agent.update(assemble(agent, cache, mb_rows, raw, streams))
                 self.updates += 1
                 yield {"update": self.updates, **out}

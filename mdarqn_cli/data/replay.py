@@ -141,13 +141,18 @@ class ReplayMemory:
         r = self._rows[np.asarray(rows, dtype=np.int64)]
         return {"log": r[:, 0], "step": r[:, 1], "x0": r[:, 2], "y0": r[:, 3], "mirror": r[:, 4].astype(bool)}
 
-    def n_step(self, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    def n_step(self, rows: np.ndarray, n: int, cut: str = "none") -> dict[str, np.ndarray]:
         """The next `n` steps of each row's experience, for an n-step return (`learn.n_step`, a named deviation):
         "r_seq" float32 [B, n] and "a_seq" int64 [B, n], the rewards and actions of steps i, i + 1, ...;
         "n_steps" int64 [B], how many of them the return sums (m <= n: it stops where the day or episode ends,
-        at the last step with a successor), so that s' is step i + m. Entries past m are 0."""
+        at the last step with a successor), so that s' is step i + m. Entries past m are 0. With `cut`
+        "exploratory" (`learn.n_step_cut`, a named deviation: Watkins's Q(lambda)) m also stops before the first
+        step i + m, m >= 1, whose logged action was exploratory ("greedy" false): the return is the greedy
+        policy's."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
+        if cut not in ("none", "exploratory"):
+            raise ValueError(f"cut must be 'none' or 'exploratory', got {cut!r}")
         info = self.rows(rows)
         b = len(info["log"])
         out = {"r_seq": np.zeros((b, n), np.float32), "a_seq": np.zeros((b, n), np.int64),
@@ -155,7 +160,7 @@ class ReplayMemory:
         for j, (k, i) in enumerate(zip(info["log"].tolist(), info["step"].tolist(), strict=True)):
             records, has_next = self._records[k], self._has_next[k]
             m = 1
-            while m < n and has_next[i + m]:
+            while m < n and has_next[i + m] and (cut == "none" or records[i + m]["greedy"]):
                 m += 1
             for t in range(m):
                 out["r_seq"][j, t] = records[i + t]["reward"]
@@ -183,7 +188,7 @@ class ReplayMemory:
 
     def batch(self, rows: np.ndarray, modalities: tuple[str, ...] = MODALITIES,
               parts: tuple[str, ...] = ("s", "s_next"), depth_max_mm: int | None = None,
-              n_step: int = 1) -> dict[str, np.ndarray]:
+              n_step: int = 1, n_step_cut: str = "none") -> dict[str, np.ndarray]:
         """Minibatch (s, a, r, s') for `rows`: raw [B, 8, 198, 198] crops, one box and mirror per row
         applied to s and s' alike (paper V-E), "a" int64 [B], "r" float32 [B].
 
@@ -191,7 +196,8 @@ class ReplayMemory:
         target values it has not computed yet (decoding is most of the sampler's cost). With
         `depth_max_mm` the states come as float32 network input instead (`augment.to_network_input`'s
         values), cut, scaled and converted in one pass per frame. With `n_step` n > 1 the batch also holds
-        `n_step(rows, n)`'s arrays and s' is step i + m, m = "n_steps" (the state an n-step return bootstraps from).
+        `n_step(rows, n, n_step_cut)`'s arrays and s' is step i + m, m = "n_steps" (the state an n-step return
+        bootstraps from).
         """
         if not set(parts) <= {"s", "s_next"}:
             raise ValueError(f"parts must be among ('s', 's_next'), got {parts}")
@@ -203,7 +209,7 @@ class ReplayMemory:
         x0, y0, mirror = info["x0"], info["y0"], info["mirror"]
         ahead = np.ones(len(steps), np.int64)
         if n_step > 1:
-            out.update(self.n_step(rows, n_step))
+            out.update(self.n_step(rows, n_step, n_step_cut))
             ahead = out["n_steps"]
         for m in modalities:
             if m not in MODALITIES:

@@ -24,7 +24,8 @@ config:
 - fitted Q iteration (eq. 1 with the target fixed between copies): Q(s, a) = the mean over the memory's
   experiences (s, a, r, s') of r + gamma * max_a' Q_target(s', a'), r less `learn.gesture_cost` for a look or a
   wave as the campaign's learner charges it (`agent.learner.learning_reward`); with `learn.n_step` n > 1 the
-  n-step return of the network's learner instead (`n_step_entries`). One copy a day, the paper's
+  n-step return of the network's learner instead (`n_step_entries`; with `learn.n_step_cut` "exploratory"
+  cut before a later exploratory step, as the campaign's). One copy a day, the paper's
   update_target stage: one backup a day; with `learn.target_sync_every` N > 0 one backup per N of the day's
   `passes * mini_buffer / minibatch` updates;
 - evaluate the greedy policy on a held-out test walk under the test set's uniform behaviour policy
@@ -118,11 +119,14 @@ def fitted_q_with_se(memory: list[tuple[State, int, float, State]], target: dict
     return q, se
 
 
-def n_step_entries(steps: list[tuple[State, int, float, State, bool]], n: int,
-                   gamma: float) -> list[tuple[State, int, float, State] | tuple[State, int, float, State, float]]:
+def n_step_entries(steps: list[tuple[State, int, float, State, bool]], n: int, gamma: float,
+                   greedy: list[bool] | None = None,
+                   ) -> list[tuple[State, int, float, State] | tuple[State, int, float, State, float]]:
     """A day's (s, a, r, s', continues) steps as the memory's entries: (s, a, r, s') for n = 1 (eq. 1); for n > 1
     (`learn.n_step`, as the network's learner: `learner.n_step_return`) (s, a, G, s_{i+m}, gamma^m), G the next m
-    <= n rewards discounted, m stopping where the scene does not continue or the day ends."""
+    <= n rewards discounted, m stopping where the scene does not continue or the day ends. With `greedy` (one
+    flag per step; `learn.n_step_cut` "exploratory", as `ReplayMemory.n_step`) m also stops before a later step
+    whose action was exploratory (Watkins's cut)."""
     if n <= 1:
         return [step[:4] for step in steps]
     out = []
@@ -132,6 +136,8 @@ def n_step_entries(steps: list[tuple[State, int, float, State, bool]], n: int,
             g += gamma ** m * steps[i + m][2]
             m += 1
             if m >= n or not steps[i + m - 1][4] or i + m >= len(steps):
+                break
+            if greedy is not None and not greedy[i + m]:
                 break
         out.append((s, a, g, steps[i + m - 1][3], gamma ** m))
     return out
@@ -200,13 +206,16 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
             frozen = {s: v.copy() for s, v in q.items()}
 
             day_step = 0
+            flags: list[bool] = []  # whether each of the day's collected steps was greedy
 
-            def choose(info: dict, frozen: dict = frozen) -> int:
+            def choose(info: dict, frozen: dict = frozen, flags: list[bool] = flags) -> int:
                 nonlocal clock, day_step
                 eps = schedule(clock)
                 clock += 1
                 day_step += 1
-                if rng.random() < eps:  # `policy.exploration` "cyclic": action t mod 4, t the day's step index
+                explored = rng.random() < eps
+                flags.append(not explored)
+                if explored:  # `policy.exploration` "cyclic": action t mod 4, t the day's step index
                     return (day_step - 1) % N_ACTIONS if cyclic else int(rng.integers(N_ACTIONS))
                 return greedy_action(frozen.get(perceived_state(info, detail), np.zeros(N_ACTIONS)), rng)
 
@@ -224,7 +233,8 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
                 if a == HANDSHAKE:
                     hands[0] += 1
                     hands[1] += r > 0
-            memory.extend(n_step_entries(steps, int(cfg.learn.n_step), float(cfg.learn.gamma)))
+            memory.extend(n_step_entries(steps, int(cfg.learn.n_step), float(cfg.learn.gamma),
+                                         flags if cfg.learn.n_step_cut == "exploratory" else None))
             memory = memory[-int(cfg.learn.replay_capacity):]
             for _ in range(backups_per_day(cfg)):
                 q, se = fitted_q_with_se(memory, q, float(cfg.learn.gamma))

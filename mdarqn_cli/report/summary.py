@@ -57,7 +57,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
     if run.get("learn.replay_capacity", PAPER_REPLAY_CAPACITY) > PAPER_REPLAY_CAPACITY:
         out.append(f"a replay memory of {run.get('learn.replay_capacity'):,} experiences")
     if run.get("learn.n_step", 1) > 1:
-        out.append(f"{run.get('learn.n_step')}-step returns")
+        cut = run.get("learn.n_step_cut", "none") == "exploratory"
+        out.append(f"{run.get('learn.n_step')}-step returns{' cut at exploration' if cut else ''}")
     if run.get("learn.gesture_cost", 0):
         out.append(f"gestures cost the learner {run.get('learn.gesture_cost'):g}")
     if run.get("agent.feature_norm", False):

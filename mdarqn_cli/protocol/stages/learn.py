@@ -62,6 +62,8 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
         del learn["gesture_cost"]
     if learn["n_step"] == 1:  # and the paper's one-step target
         del learn["n_step"]
+    if learn["n_step_cut"] == "none":  # and n-step returns as they were before the key
+        del learn["n_step_cut"]
     return {**agent_slice(cfg), "learn": learn, "memory_days": memory_days(cfg, day)}
 
 
@@ -121,7 +123,8 @@ def run(ctx) -> dict[str, Any]:
     agent = load_agent(cfg, ctx.input("update_target") / AGENT_STATE if ctx.day > 1 else None)
     day = LearningDay(agent, build_memory(ctx), passes=lc.passes, mini_buffer=lc.mini_buffer,
                       minibatch=lc.minibatch, rng=rng_for(cfg.seed, ctx.day, NAME), depth_max_mm=cfg.depth_max_mm,
-                      prefetch=PREFETCH, target_sync_every=lc.target_sync_every, n_step=lc.n_step)
+                      prefetch=PREFETCH, target_sync_every=lc.target_sync_every, n_step=lc.n_step,
+                      n_step_cut=lc.n_step_cut)
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
     if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
         metrics_len = restore_checkpoint(ckpt, day)
