@@ -6,6 +6,8 @@
 # (`mdarqn env reward-probe -c THIS --seed 3 -w 1`, the validation walk): its preference for the handshake where a
 # hand is held out on the last day 0.635 against 0.247 without the cut; mean accuracy over the days 0.746 against
 # 0.722, the last day 0.813 either way.
+# The network (seed 0, days 1-5) learns as at n = 1 (mean 0.435 against 0.454; uncut 0.526): epsilon stays above
+# 0.55 over the campaign, so the cut leaves the memory's returns 1.03-1.31 steps long on average. Not adopted.
 base: paper_sim_still_head_n_step_4.yaml
 learn:
   n_step_cut: exploratory
