@@ -20,6 +20,7 @@ from typing import Any, Literal, TypeVar
 import yaml
 
 from mdarqn_cli.config_sim import SimConfig
+from mdarqn_cli.constants import N_STEP_CUTS
 from mdarqn_cli.errors import UserError
 
 #: The built-in experiments shipped with the package: `--config paper`, `mdarqn sweep table1`.
@@ -106,9 +107,6 @@ class LearnConfig:
     #: policy's, not the exploring one's (exploring in turn, a wave is always followed by a handshake).
     n_step_cut: str = "none"
 
-
-#: Where an n-step return stops besides the day's or episode's end (`learn.n_step_cut`).
-N_STEP_CUTS: tuple[str, ...] = ("none", "exploratory")
 
 
 #: How an exploratory step picks its action (`policy.exploration`): "uniform", the paper's epsilon-greedy (V-D), or

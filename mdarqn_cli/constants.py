@@ -23,3 +23,7 @@ GRID = 7
 MODALITIES: tuple[str, ...] = ("gray", "depth")
 #: Depth values are millimetres, 0 = no reading.
 DEFAULT_DEPTH_MAX_MM = 4000
+
+#: Where an n-step return stops besides the day's or episode's end (`learn.n_step_cut`): "none", or "exploratory",
+#: before the first later step whose logged action was exploratory (Watkins's cut; `ReplayMemory.n_step`).
+N_STEP_CUTS: tuple[str, ...] = ("none", "exploratory")

@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from mdarqn_cli.constants import N_STEP_CUTS
+
 
 class TargetCache:
     """max_a' Q_target,t(s', a') [T] per replay-memory row and stream, filled as rows are first sampled.
@@ -149,8 +151,8 @@ class LearningDay:
             raise ValueError(f"target_sync_every must be >= 0, got {target_sync_every}")
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
-        if n_step_cut not in ("none", "exploratory"):
-            raise ValueError(f"n_step_cut must be 'none' or 'exploratory', got {n_step_cut!r}")
+        if n_step_cut not in N_STEP_CUTS:
+            raise ValueError(f"n_step_cut must be one of {N_STEP_CUTS}, got {n_step_cut!r}")
         self.n_step, self.n_step_cut = int(n_step), n_step_cut
         self.agent, self.memory = agent, memory
         self.streams = list(agent.streams)

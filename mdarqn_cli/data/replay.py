@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mdarqn_cli.constants import CROP, HANDSHAKE, MODALITIES
+from mdarqn_cli.constants import CROP, HANDSHAKE, MODALITIES, N_STEP_CUTS
 from mdarqn_cli.data.augment import AugmentationPlan, apply_crop, scale_into
 from mdarqn_cli.data.logs import InteractionLogReader
 from mdarqn_cli.errors import DataError
@@ -151,8 +151,8 @@ class ReplayMemory:
         policy's."""
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        if cut not in ("none", "exploratory"):
-            raise ValueError(f"cut must be 'none' or 'exploratory', got {cut!r}")
+        if cut not in N_STEP_CUTS:
+            raise ValueError(f"cut must be one of {N_STEP_CUTS}, got {cut!r}")
         info = self.rows(rows)
         b = len(info["log"])
         out = {"r_seq": np.zeros((b, n), np.float32), "a_seq": np.zeros((b, n), np.int64),
