@@ -104,7 +104,8 @@ class LearnConfig:
     #: "none": an n-step return sums the next m <= n logged rewards whatever the actions were. "exploratory": a named
     #: deviation (issue 11, README "n-step returns cut at exploration"; Watkins's Q(lambda), Sutton and Barto
     #: 12.10): m also stops before the first later step whose action was exploratory, so the return is the greedy
-    #: policy's, not the exploring one's (exploring in turn, a wave is always followed by a handshake).
+    #: policy's, not the exploring one's (exploring in turn, an exploratory wave is followed by a handshake whenever
+    #: the next step explores too).
     n_step_cut: str = "none"
 
 
