@@ -114,7 +114,11 @@ class LearnConfig:
 #: "cyclic", a named deviation (issue 11): wait, look, wave, handshake in turn by the day's step index, as the
 #: authors' released histories show their robot exploring on days 1-3 (FACTS.md: [503 502 502 502] of 2,009 steps
 #: on days 1 and 2, [155 155 155 155] of 620 on day 3; handshake success 0.17-0.24 on days 1-2).
-EXPLORATIONS: tuple[str, ...] = ("uniform", "cyclic")
+#: "shuffled", a second named deviation (issue 11; README "Exploring in shuffled turns"): every turn of four steps
+#: (steps 4k..4k+3 of the day) explores the four actions once each, in an order drawn afresh for each turn, so no
+#: action always follows another (in turn, an exploratory wave is followed by a handshake whenever the next step
+#: explores too, and a wave's n-step return holds that handshake).
+EXPLORATIONS: tuple[str, ...] = ("uniform", "cyclic", "shuffled")
 
 
 @dataclass
@@ -126,7 +130,8 @@ class PolicyConfig:
     anneal_steps: int = 28000
     #: "uniform": the paper's uniformly random exploratory action. "cyclic": a named deviation (issue 11), wait,
     #: look, wave, handshake in turn by the day's step index, as the authors' robot explored on days 1-3 of its
-    #: released histories (`EXPLORATIONS`; README "Exploring in turn, with a still head").
+    #: released histories (`EXPLORATIONS`; README "Exploring in turn, with a still head"). "shuffled": each turn of
+    #: four steps explores the four actions once, in a fresh order per turn (`EXPLORATIONS`).
     exploration: str = "uniform"
 
 

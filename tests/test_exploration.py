@@ -1,5 +1,6 @@
-"""`policy.exploration` (a named deviation, issue 11): "cyclic" explores with wait, look, wave, handshake in turn
-by the day's step index, as the authors' released histories show on days 1-3; "uniform" is the paper's draw."""
+"""`policy.exploration` (named deviations, issue 11): "cyclic" explores with wait, look, wave, handshake in turn
+by the day's step index, as the authors' released histories show on days 1-3; "shuffled" explores each turn of four
+steps with the four actions once, in a fresh order per turn; "uniform" is the paper's draw."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 from cli import SMOKE, mdarqn
 
-from mdarqn_cli.agent.policy import EXPLORATIONS, epsilon_greedy
+from mdarqn_cli.agent.policy import EXPLORATIONS, epsilon_greedy, turn_action
 from mdarqn_cli.config import resolve
 from mdarqn_cli.data.logs.reader import InteractionLogReader
 from mdarqn_cli.protocol.stages import collect
@@ -23,7 +24,32 @@ def test_cyclic_exploration_takes_the_steps_index_mod_4_with_one_draw():
     assert rng.random() == twin.random()
     # greedy steps are untouched by the cycle
     assert epsilon_greedy(q, 0.0, np.random.default_rng(0), cycle_step=1) == (3, True)
-    assert EXPLORATIONS == ("uniform", "cyclic")
+    assert EXPLORATIONS == ("uniform", "cyclic", "shuffled")
+
+
+def test_shuffled_turns_are_permutations_in_fresh_orders_without_the_acting_generator():
+    turns = [[turn_action("shuffled", 4 * k + i, (0, 1)) for i in range(4)] for k in range(64)]
+    assert all(sorted(turn) == [0, 1, 2, 3] for turn in turns)  # each action once per turn of four steps
+    # 64 turns in one fixed order by chance: (1/24)^63; all 24 orders seen in 64 turns with overwhelming odds
+    assert len({tuple(t) for t in turns}) > 12
+    # no action always follows another inside a turn: a wave (2) is followed by each of the other three somewhere
+    after_wave = {t[t.index(2) + 1] for t in turns if t.index(2) < 3}
+    assert after_wave == {0, 1, 3}
+    # deterministic per (key, step): a resumed or parallel worker draws the same turn; another key another order
+    assert turns == [[turn_action("shuffled", 4 * k + i, (0, 1)) for i in range(4)] for k in range(64)]
+    other = [[turn_action("shuffled", 4 * k + i, (0, 2)) for i in range(4)] for k in range(64)]
+    assert other != turns
+    assert [turn_action("cyclic", t) for t in range(6)] == [0, 1, 2, 3, 0, 1]
+    assert turn_action("uniform", 3) is None
+    with pytest.raises(ValueError):
+        turn_action("round", 0)
+    # the turn's action is passed to the policy as its cycle step: still exactly one draw, the epsilon's
+    rng, twin = np.random.default_rng(5), np.random.default_rng(5)
+    got = [epsilon_greedy(np.zeros(4), 1.0, rng, cycle_step=turn_action("shuffled", t, (0, 1)))[0] for t in range(8)]
+    assert got == turns[0] + turns[1]
+    for _ in range(8):
+        twin.random()
+    assert rng.random() == twin.random()
 
 
 def test_uniform_exploration_draws_the_action():
@@ -53,6 +79,12 @@ def test_a_campaigns_exploratory_steps_follow_its_exploration(tmp_path, explorat
     in_turn = [a == t % 4 for t, a in explored]
     if exploration == "cyclic":
         assert all(in_turn), explored
+    elif exploration == "shuffled":  # the turn's order, seeded by the campaign's seed and the day
+        assert all(a == turn_action("shuffled", t, (0, 1)) for t, a in explored), explored
+        by_turn: dict[int, list[int]] = {}
+        for t, a in explored:
+            by_turn.setdefault(t // 4, []).append(a)
+        assert all(len(set(acts)) == len(acts) for acts in by_turn.values()), explored  # no action twice a turn
     else:  # 12 uniform draws all in turn by chance: 4^-8 at most
         assert not all(in_turn), explored
 
@@ -61,7 +93,7 @@ def test_an_unknown_exploration_is_one_line_and_exit_2(tmp_path):
     r = mdarqn("campaign", "new", str(tmp_path / "r"), "--config", str(SMOKE), "--set", "policy.exploration=round",
                check=False)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [
-        "error: policy.exploration: expected one of uniform, cyclic, got 'round'"], r.stderr
+        "error: policy.exploration: expected one of uniform, cyclic, shuffled, got 'round'"], r.stderr
     assert not (tmp_path / "r").exists()
 
 
@@ -109,6 +141,7 @@ def test_with_neither_steering_the_head_never_turns(tmp_path):
 @pytest.mark.parametrize("overrides, named", [
     ([], []),
     (["policy.exploration=cyclic"], ["exploring wait, look, wave, handshake in turn"]),
+    (["policy.exploration=shuffled"], ["exploring the four actions in turns of a shuffled order"]),
     (["steering.attention=false"], ["no attention steering"]),
     (["steering.stimulus=false"], ["no turn towards a stimulus"]),
     (["policy.exploration=cyclic", "steering.attention=false", "steering.stimulus=false"],

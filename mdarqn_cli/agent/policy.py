@@ -8,7 +8,10 @@ import numpy as np
 
 from mdarqn_cli.config import EXPLORATIONS
 
-__all__ = ["EXPLORATIONS", "EpsilonSchedule", "epsilon_greedy", "greedy_action"]
+__all__ = ["EXPLORATIONS", "EpsilonSchedule", "epsilon_greedy", "greedy_action", "turn_action"]
+
+#: The first word of the seed of a turn's order under "shuffled" exploration (no other stream starts with it).
+SHUFFLED_TURNS_BASE = 4_040_404
 
 
 @dataclass(frozen=True)
@@ -51,3 +54,17 @@ def epsilon_greedy(q_fused: np.ndarray, epsilon: float, rng: np.random.Generator
             return int(cycle_step) % q.shape[0], False
         return int(rng.integers(q.shape[0])), False
     return greedy_action(q, rng), True
+
+
+def turn_action(exploration: str, t: int, key: tuple[int, ...] = ()) -> int | None:
+    """The action an exploratory step t of the day takes when exploring in turns, or None for the paper's uniform
+    draw (`EXPLORATIONS`). "cyclic": t mod 4 (wait, look, wave, handshake). "shuffled": position t mod 4 of turn
+    t // 4's order, a permutation of the four actions seeded by (`SHUFFLED_TURNS_BASE`, *key, t // 4), so a turn's
+    order is the same whichever worker or resumed process draws it, and the acting generator is never drawn."""
+    if exploration == "cyclic":
+        return t % 4
+    if exploration == "shuffled":
+        return int(np.random.default_rng([SHUFFLED_TURNS_BASE, *key, t // 4]).permutation(4)[t % 4])
+    if exploration == "uniform":
+        return None
+    raise ValueError(f"exploration must be one of {EXPLORATIONS}, got {exploration!r}")

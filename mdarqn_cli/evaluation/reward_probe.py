@@ -18,7 +18,8 @@ config:
 - collect `collect.steps_per_day`, in scenes of `collect.episode_steps`, epsilon-greedy on the fused
   values with the campaign's linear anneal over all steps so far (`policy.*`; greedy ties broken at random,
   as the agent's `greedy_action` does; an exploratory action uniform, or with `policy.exploration` "cyclic"
-  the day's step index mod 4, as the campaign's); unrendered, so exploratory steps do not turn the head toward
+  the day's step index mod 4, or "shuffled" that step's place in its turn's own order, as the campaign's
+  `turn_action`); unrendered, so exploratory steps do not turn the head toward
   what moves as the campaign's stimulus steering does (paper V-B);
 - keep the last `learn.replay_capacity` experiences;
 - fitted Q iteration (eq. 1 with the target fixed between copies): Q(s, a) = the mean over the memory's
@@ -50,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action
+from mdarqn_cli.agent.policy import EpsilonSchedule, greedy_action, turn_action
 from mdarqn_cli.constants import ACTIONS, GESTURES, HANDSHAKE, N_ACTIONS, WAIT
 from mdarqn_cli.evaluation.metrics import table1_metrics
 
@@ -191,7 +192,6 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
     behaviour = np.random.default_rng([TEST_BEHAVIOUR_SEED, seed])
     n_test = int(test_steps or cfg.evaluate.test_steps)
     cost = float(cfg.learn.gesture_cost)
-    cyclic = cfg.policy.exploration == "cyclic"
     try:
         test = [(perceived_state(i, detail), list(i["oracle"]["acceptable"]), int(i["rule"]))
                 for i, _, _, _ in walk(env, held_out_seeds(16, seed), n_test, episode,
@@ -208,15 +208,16 @@ def run_once(cfg: Any, *, run: int = 0, seed: int = 0, detail: str = "rule", tes
             day_step = 0
             flags: list[bool] = []  # whether each of the day's collected steps was greedy
 
-            def choose(info: dict, frozen: dict = frozen, flags: list[bool] = flags) -> int:
+            def choose(info: dict, frozen: dict = frozen, flags: list[bool] = flags, day: int = day) -> int:
                 nonlocal clock, day_step
                 eps = schedule(clock)
                 clock += 1
                 day_step += 1
                 explored = rng.random() < eps
                 flags.append(not explored)
-                if explored:  # `policy.exploration` "cyclic": action t mod 4, t the day's step index
-                    return (day_step - 1) % N_ACTIONS if cyclic else int(rng.integers(N_ACTIONS))
+                if explored:  # `policy.exploration` "cyclic" or "shuffled": the turn's action (`turn_action`)
+                    turn = turn_action(cfg.policy.exploration, day_step - 1, (run, seed, day))
+                    return int(rng.integers(N_ACTIONS)) if turn is None else turn
                 return greedy_action(frozen.get(perceived_state(info, detail), np.zeros(N_ACTIONS)), rng)
 
             n = cfg.steps_on(day)

@@ -13,16 +13,18 @@ from mdarqn_cli.protocol.stages.common import sim_config, steering_maps, stimulu
 
 
 def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: range,
-             epsilon: Callable[[int], float], obs: dict, info: dict) -> Iterator[dict[str, Any]]:
+             epsilon: Callable[[int], float], obs: dict, info: dict, day: int = 0) -> Iterator[dict[str, Any]]:
     """Yield one step record per step of `steps`, with the observation it was decided on under "_obs".
 
     Greedy steps steer by the attention mark of the configured stream (eq. 7-8); exploratory steps look
     towards a stimulus. A logged-only recorded world dictates its logged action. With `policy.exploration`
-    "cyclic" an exploratory step's action is `t mod 4`, t the day's step index (`policy.EXPLORATIONS`); with
+    "cyclic" an exploratory step's action is `t mod 4`, t the day's step index, and with "shuffled" position t mod 4
+    of turn t // 4's order, seeded by the campaign's seed and `day` (`policy.turn_action`); with
     `steering.attention` False greedy steps turn as exploratory ones, with `steering.stimulus` False those keep
     the orientation.
     """
     from mdarqn_cli.agent import steering
+    from mdarqn_cli.agent.policy import turn_action
 
     position = (0, 0)  # I^a_0 = 0 (eq. 7)
     fov = sim_config(cfg).fov_deg
@@ -30,7 +32,7 @@ def interact(cfg: CampaignConfig, env, agent, rng: np.random.Generator, steps: r
     for t in steps:
         eps = float(epsilon(t))
         decision = agent.act(obs, eps, rng, depth_max_mm=cfg.depth_max_mm,
-                             cycle_step=t if cfg.policy.exploration == "cyclic" else None)
+                             cycle_step=turn_action(cfg.policy.exploration, t, (cfg.seed, day)))
         action, greedy = decision.action, decision.greedy
         if info.get("logged_only"):
             action, greedy = int(info["logged_action"]), False

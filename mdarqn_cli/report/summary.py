@@ -70,8 +70,10 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append(f"the crop pooled {k}x{k} before a smaller trunk")
     if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
         out.append("streams fused by their handshake AUC")
-    if run.get("policy.exploration", "uniform") != "uniform":
+    if run.get("policy.exploration", "uniform") == "cyclic":
         out.append("exploring wait, look, wave, handshake in turn")
+    elif run.get("policy.exploration", "uniform") == "shuffled":
+        out.append("exploring the four actions in turns of a shuffled order")
     attention, stimulus = run.get("steering.attention", True), run.get("steering.stimulus", True)
     if not attention and not stimulus:
         out.append("a head that never turns")

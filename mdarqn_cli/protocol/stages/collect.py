@@ -138,7 +138,7 @@ def _episode(cfg, day, ep, span, env, agent, schedule, t0) -> Iterator[tuple[dic
         obs, info = env.reset(seed=episode_seed(cfg.seed, day, NAME, ep))
     else:  # a recorded world is positioned, not seeded
         obs, info = env.reset(options={"start": span[0]})
-    for rec in interact(cfg, env, agent, rng, range(*span), lambda t: schedule(t0 + t), obs, info):
+    for rec in interact(cfg, env, agent, rng, range(*span), lambda t: schedule(t0 + t), obs, info, day=day):
         frames = rec.pop("_obs")
         yield {"day": day, "episode": ep, **rec}, frames.get("gray"), frames.get("depth")
 
