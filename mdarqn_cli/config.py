@@ -68,6 +68,10 @@ class AgentConfig:
     #: (`networks.TRUNKS`): a third or a seventh of the trunk's multiply-adds, a learner update in about half or 0.3
     #: of the paper's time on these CPUs (MDARQN only).
     downsample: int = 1
+    #: False: the paper's Q head, Linear(256, 4). True: a named deviation (README "A shared value level"): the
+    #: dueling head Q = V + A - mean(A) (`networks.dueling_q`; Wang et al. 2016), so that each TD error moves the
+    #: value level that all four actions share (MDARQN only).
+    dueling: bool = False
 
 
 @dataclass
@@ -352,6 +356,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(isinstance(cfg.agent.downsample, int) and not isinstance(cfg.agent.downsample, bool)
          and cfg.agent.downsample in (1, 2, 3),
          f"agent.downsample: expected 1 (the paper's full crop), 2 or 3, got {cfg.agent.downsample!r}")
+    need(not cfg.agent.dueling or cfg.agent.model == "mdarqn",
+         "agent.dueling: only for model mdarqn (the MDQN baseline keeps the authors' head)")
     need(cfg.agent.downsample == 1 or cfg.agent.model == "mdarqn",
          "agent.downsample: only for model mdarqn (the MDQN baseline keeps the authors' full-resolution layers)")
     need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,

@@ -57,7 +57,7 @@ class DualStreamAgent:
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
                  rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop", gesture_cost: float = 0.0,
                  feature_norm: bool = False, input_norm: bool = False, fusion_weights: str = "equal",
-                 downsample: int = 1) -> None:
+                 downsample: int = 1, dueling: bool = False) -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -81,6 +81,8 @@ class DualStreamAgent:
             self.config["fusion_weights"] = fusion_weights
         if downsample != 1:  # likewise the paper's full crop
             self.config["downsample"] = int(downsample)
+        if dueling:  # likewise the paper's Q head
+            self.config["dueling"] = True
         #: stream -> fusion weight (`agent.reliability`, set at the end of a learn day); None: 1/2 each (the
         #: paper's fusion, and a day-1 agent before its first learn day). Only a "handshake_auc" agent has them.
         self.fusion_weights = fusion_weights
@@ -94,7 +96,8 @@ class DualStreamAgent:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int_seed_for(seed, 0, "init", MODALITIES.index(stream)))
                 net = make_stream(model, attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
-                                  input_norm=input_norm_for(stream, input_norm), downsample=downsample)
+                                  input_norm=input_norm_for(stream, input_norm), downsample=downsample,
+                                  dueling=dueling)
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer,
@@ -233,6 +236,8 @@ class DualStreamAgent:
             meta["input_norm"] = "True"
         if c.get("downsample"):
             meta["downsample"] = str(c["downsample"])
+        if c.get("dueling"):
+            meta["dueling"] = "True"
         return meta
 
     def weights_path(self, path_prefix: str | Path, stream: str) -> Path:
@@ -269,7 +274,7 @@ class DualStreamAgent:
                 raise ValueError(f"{path}: not a readable safetensors file ({e})") from e
             want = self._metadata(s, which)
             for key in ("model", "attention", "q_head_relu", "stream", "feature_norm", "input_norm",
-                        "downsample"):
+                        "downsample", "dueling"):
                 if meta.get(key) != want.get(key):
                     raise ValueError(f"{path}: {key}={meta.get(key)!r}, this agent expects {want.get(key)!r}")
             try:

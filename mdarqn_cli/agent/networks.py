@@ -141,10 +141,16 @@ class MDARQNStream(nn.Module):
     downsample (a named deviation, `agent.downsample`; not in the paper): the 198x198 crop is mean-pooled k x k
     and the trunk is the one `TRUNKS` sizes for it, so the 7x7 grid of attention locations is unchanged. At k 3
     the trunk's convolutions cost about a seventh of the paper's (10 M multiply-adds a frame against 76 M).
+
+    dueling (a named deviation, `agent.dueling`; not in the paper, Wang et al. 2016): Q(s, a) = V(s) + A(s, a) -
+    mean_a A(s, a), a one-output `value_head` beside the four-output `q_head` (then the advantages), both on the
+    same (ReLU of) h_t (`dueling_q`). Every TD error then moves V, where the paper's head moves only the taken
+    action's output: a value level that every action shares and that drifts from day to day (the uncorrected n-step
+    returns' exploration penalties) no longer has to be tracked by each action's output on its own samples.
     """
 
     def __init__(self, attention: bool = True, q_head_relu: bool = True, feature_norm: bool = False,
-                 input_norm: bool = False, downsample: int = 1) -> None:
+                 input_norm: bool = False, downsample: int = 1, dueling: bool = False) -> None:
         super().__init__()
         self.input_norm = bool(input_norm)
         self.downsample = int(downsample)
@@ -155,6 +161,8 @@ class MDARQNStream(nn.Module):
         self.attention = SoftAttention() if attention else None
         self.lstm = LSTM()
         self.q_head = nn.Linear(HIDDEN, N_ACTIONS)
+        # built last, so that every other parameter draws the same initial values with or without it
+        self.value_head = nn.Linear(HIDDEN, 1) if dueling else None
         # channels_last makes the trunk's convolutions about 1.5x faster on this CPU (FACTS.md).
         self.trunk.to(memory_format=torch.channels_last)
 
@@ -195,11 +203,21 @@ class MDARQNStream(nn.Module):
             with torch.no_grad():
                 saturated += (pre.detach().abs() > SATURATED).float().mean()
                 z_abs += z.detach().abs().float().mean()
-            qs.append(self.q_head(torch.relu(h) if self.q_head_relu else h))
+            qs.append(dueling_q(self, torch.relu(h) if self.q_head_relu else h))
             betas.append(beta)
         q = torch.stack(qs, dim=1).float()
         attention = torch.stack(betas, dim=1).reshape(b, t, GRID, GRID)
         return StreamOutput(q=q, attention=attention, gate_saturation=saturated / t, feature_scale=z_abs / t)
+
+
+def dueling_q(net: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """The Q head on h [B, 256]: the paper's Linear(256, 4), or with a `value_head` (`agent.dueling`) the
+    dueling head V(h) + A(h) - mean(A(h)), A being `q_head`'s four outputs."""
+    adv = net.q_head(h)
+    value_head = getattr(net, "value_head", None)
+    if value_head is None:
+        return adv
+    return value_head(h) + adv - adv.mean(dim=-1, keepdim=True)
 
 
 class MDQNStream(nn.Module):
@@ -263,14 +281,18 @@ def input_norm_for(modality: str, input_norm: bool) -> bool:
 
 
 def make_stream(model: str = "mdarqn", attention: bool = True, q_head_relu: bool = True,
-                feature_norm: bool = False, input_norm: bool = False, downsample: int = 1) -> nn.Module:
+                feature_norm: bool = False, input_norm: bool = False, downsample: int = 1,
+                dueling: bool = False) -> nn.Module:
     """The network of one stream by name: "mdarqn" (with or without attention) or "mdqn". `input_norm`: each
     frame standardised by its own statistics (`standardise_frames`); `downsample`: MDARQN's crop pooled k x k
-    before a trunk sized for it (`TRUNKS`)."""
+    before a trunk sized for it (`TRUNKS`); `dueling`: MDARQN's Q head split into value and advantages
+    (`dueling_q`)."""
     if model == "mdarqn":
         return MDARQNStream(attention=attention, q_head_relu=q_head_relu, feature_norm=feature_norm,
-                            input_norm=input_norm, downsample=downsample)
+                            input_norm=input_norm, downsample=downsample, dueling=dueling)
     if model == "mdqn":
+        if dueling:
+            raise ValueError("dueling is for the MDARQN stream only")
         if feature_norm:
             raise ValueError("feature_norm is for the MDARQN stream only")
         if downsample != 1:

@@ -16,7 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mdarqn_cli.agent.learner import DQNRMSprop
-from mdarqn_cli.agent.networks import HIDDEN, MDARQNStream, MDQNStream
+from mdarqn_cli.agent.networks import HIDDEN, MDARQNStream, MDQNStream, dueling_q
 from mdarqn_cli.constants import CROP
 
 
@@ -41,7 +41,7 @@ def reference_q(net: nn.Module, x: torch.Tensor) -> torch.Tensor:
         i, f, o, g = net.lstm.gates(torch.cat([z, h], dim=-1)).chunk(4, dim=-1)
         c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
         h = torch.sigmoid(o) * torch.tanh(c)
-        qs.append(net.q_head(torch.relu(h) if net.q_head_relu else h))
+        qs.append(dueling_q(net, torch.relu(h) if net.q_head_relu else h))
     return torch.stack(qs, dim=1)
 
 

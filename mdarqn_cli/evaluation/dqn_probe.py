@@ -123,7 +123,7 @@ def _learn(cfg: Any, train: ProbeData, test: ProbeData, rewards: np.ndarray, *, 
         torch.manual_seed(torch_seed)
         net = make_stream(cfg.agent.model, attention=cfg.agent.attention, q_head_relu=cfg.agent.q_head_relu,
                           feature_norm=cfg.agent.feature_norm, input_norm=input_norm_for(stream, cfg.agent.input_norm),
-                          downsample=cfg.agent.downsample)
+                          downsample=cfg.agent.downsample, dueling=cfg.agent.dueling)
     lc = cfg.learn
     learner = StreamLearner(net, lr=lc.lr, gamma=0.0, loss_steps=cfg.agent.loss_steps, grad_clip=lc.grad_clip,
                             precision=precision, rms_decay=lc.rms_decay, rms_eps=lc.rms_eps, optimizer=lc.optimizer,

@@ -68,6 +68,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
     if run.get("agent.downsample", 1) != 1:
         k = run.get("agent.downsample")
         out.append(f"the crop pooled {k}x{k} before a smaller trunk")
+    if run.get("agent.dueling", False):
+        out.append("a dueling Q head")
     if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
         out.append("streams fused by their handshake AUC")
     if run.get("policy.exploration", "uniform") == "cyclic":

@@ -19,7 +19,7 @@ AGENT_STATE = "state.safetensors"
 def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
     """The config an agent's weights depend on."""
     agent = asdict(cfg.agent)
-    for key in ("feature_norm", "input_norm"):
+    for key in ("feature_norm", "input_norm", "dueling"):
         if not agent[key]:  # the paper's network: fingerprints from before the key existed still hold
             del agent[key]
     if agent["fusion_weights"] == "equal":  # likewise the paper's fusion
@@ -69,7 +69,8 @@ def build_agent(cfg: CampaignConfig):
                            grad_clip=cfg.learn.grad_clip, optimizer=cfg.learn.optimizer,
                            gesture_cost=cfg.learn.gesture_cost,
                            feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
-                           fusion_weights=cfg.agent.fusion_weights, downsample=cfg.agent.downsample)
+                           fusion_weights=cfg.agent.fusion_weights, downsample=cfg.agent.downsample,
+                           dueling=cfg.agent.dueling)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):
