@@ -37,6 +37,9 @@ def _probe(tmp_path, *args):
     return report
 
 
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="runs `env probe` twice end to end (about 45 s on 2 cores; in the slow tier since "
+                           "2026-12-25, when the default tier neared its 10 minutes); set MDARQN_SLOW=1 (CI runs it)")
 def test_env_probe_runs_its_defaults_and_the_issue_s_probe_as_a_user_runs_them(tmp_path):
     picked = ("target", "input_norm", "downsample")
     default = _probe(tmp_path)
