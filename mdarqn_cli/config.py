@@ -20,7 +20,7 @@ from typing import Any, Literal, TypeVar
 import yaml
 
 from mdarqn_cli.config_sim import SimConfig
-from mdarqn_cli.constants import N_STEP_CUTS
+from mdarqn_cli.constants import LR_SCHEDULES, N_STEP_CUTS
 from mdarqn_cli.errors import UserError
 
 #: The built-in experiments shipped with the package: `--config paper`, `mdarqn sweep table1`.
@@ -111,6 +111,12 @@ class LearnConfig:
     #: policy's, not the exploring one's (exploring in turn, an exploratory wave is followed by a handshake whenever
     #: the next step explores too).
     n_step_cut: str = "none"
+    #: "constant": the paper's learning rate at every update. "cosine": a named deviation (issue 11, README "The
+    #: day's last updates pick its gestures"): update k of a day's K runs at lr * (1 + cos(pi k / K)) / 2, from lr
+    #: at the day's first update to nearly 0 at its last, restarting each day (`agent.day.lr_scale`). 80 more
+    #: updates at the constant rate on the same memory changed day 7's greedy policy from never waiting to waiting
+    #: at 310 of 560 test steps: the day's last updates, not its memory, chose the gestures.
+    lr_schedule: str = "constant"
 
 
 
@@ -363,6 +369,8 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(cfg.augment.max_shift is None or cfg.augment.max_shift >= 0,
          f"augment.max_shift: expected >= 0 pixels (or null: anywhere in the frame), got {cfg.augment.max_shift}")
     need(cfg.learn.n_step >= 1, f"learn.n_step: expected >= 1 (1: the paper's one-step target), got {cfg.learn.n_step}")
+    need(cfg.learn.lr_schedule in LR_SCHEDULES,
+         f"learn.lr_schedule: expected one of {', '.join(LR_SCHEDULES)}, got {cfg.learn.lr_schedule!r}")
     need(cfg.learn.n_step_cut in N_STEP_CUTS,
          f"learn.n_step_cut: expected one of {', '.join(N_STEP_CUTS)}, got {cfg.learn.n_step_cut!r}")
     need(cfg.learn.target_sync_every >= 0,

@@ -27,3 +27,6 @@ DEFAULT_DEPTH_MAX_MM = 4000
 #: Where an n-step return stops besides the day's or episode's end (`learn.n_step_cut`): "none", or "exploratory",
 #: before the first later step whose logged action was exploratory (Watkins's cut; `ReplayMemory.n_step`).
 N_STEP_CUTS: tuple[str, ...] = ("none", "exploratory")
+#: `learn.lr_schedule`: "constant", the paper's fixed learning rate, or "cosine", a named deviation (README "The
+#: day's last updates pick its gestures"): within each day the rate falls as half a cosine from `learn.lr` to 0.
+LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")

@@ -179,6 +179,11 @@ class DualStreamAgent:
         """max_a' Q_target,t(s', a') [B, T] of one stream (see StreamLearner.target_max_q)."""
         return self.learners[stream].target_max_q(s_next)
 
+    def set_lr_scale(self, scale: float) -> None:
+        """Run every stream's next updates at `learn.lr` times `scale` (`agent.day.lr_scale`)."""
+        for learner in self.learners.values():
+            learner.lr_scale = float(scale)
+
     def sync_target(self) -> None:
         """Copy online -> target in every stream (the update_target stage, once per day; with
         `learn.target_sync_every` also within the day, `LearningDay`)."""

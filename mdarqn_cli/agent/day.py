@@ -26,6 +26,11 @@ the experience's next m <= n logged steps, discounted, plus gamma^m max_a' Q_tar
 bootstrap values of s_{i+m}, one per row as before. With `n_step_cut` "exploratory" (a named deviation) m also
 stops before the first later step whose logged action was exploratory (`ReplayMemory.n_step`).
 
+`lr_schedule` "cosine" is a named deviation (issue 11): update k of the day's K runs at lr * `lr_scale(k, K)`,
+half a cosine from 1 to nearly 0, restarting each day (SGDR's warm restarts, Loshchilov and Hutter 2017), so the
+day's greedy policy is that of a settled network rather than of wherever the last updates at the full rate left it.
+The factor is a function of the update count alone, so a resume needs no more state.
+
 `state()` / `load_state()` hold everything a bit-exact resume needs: the agent's own `state()` (online,
 target, optimizer) beside the day's update counter, current mini buffer, generator and target cache.
 """
@@ -33,13 +38,26 @@ target, optimizer) beside the day's update counter, current mini buffer, generat
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import torch
 
-from mdarqn_cli.constants import N_STEP_CUTS
+from mdarqn_cli.constants import LR_SCHEDULES, N_STEP_CUTS
+
+
+def lr_scale(k: int, total: int, schedule: str = "constant") -> float:
+    """The factor on the learning rate of update k (0-based) of a day's `total`: 1 for "constant"; for
+    "cosine" (1 + cos(pi k / total)) / 2, 1 at k = 0 and (1 + cos(pi (total - 1) / total)) / 2 > 0 at the last."""
+    if schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {schedule!r}")
+    if schedule == "constant":
+        return 1.0
+    if not 0 <= k < total:
+        raise ValueError(f"lr_scale: update {k} outside the day's {total}")
+    return 0.5 * (1.0 + math.cos(math.pi * k / total))
 
 
 class TargetCache:
@@ -146,14 +164,17 @@ class LearningDay:
 
     def __init__(self, agent, memory, *, passes: int, mini_buffer: int, minibatch: int,
                  rng: np.random.Generator, depth_max_mm: int, prefetch: bool = True,
-                 target_sync_every: int = 0, n_step: int = 1, n_step_cut: str = "none") -> None:
+                 target_sync_every: int = 0, n_step: int = 1, n_step_cut: str = "none",
+                 lr_schedule: str = "constant") -> None:
         if target_sync_every < 0:
             raise ValueError(f"target_sync_every must be >= 0, got {target_sync_every}")
         if n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {n_step}")
         if n_step_cut not in N_STEP_CUTS:
             raise ValueError(f"n_step_cut must be one of {N_STEP_CUTS}, got {n_step_cut!r}")
-        self.n_step, self.n_step_cut = int(n_step), n_step_cut
+        if lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
+        self.n_step, self.n_step_cut, self.lr_schedule = int(n_step), n_step_cut, lr_schedule
         self.agent, self.memory = agent, memory
         self.streams = list(agent.streams)
         self.mini_buffer, self.batch, self.depth_max_mm = mini_buffer, minibatch, depth_max_mm
@@ -209,6 +230,7 @@ class LearningDay:
                 if pool is not None and k + 1 < self.per_pass and self.updates + 1 < self.total:
                     ahead = pool.submit(decode, memory, rows[(k + 1) * b:(k + 2) * b], streams, self.depth_max_mm,
                                         self.n_step, self.n_step_cut)
+                agent.set_lr_scale(lr_scale(self.updates, self.total, self.lr_schedule))  # 1 at the paper's rate
                 out = agent.update(assemble(agent, cache, mb_rows, raw, streams))
                 self.updates += 1
                 yield {"update": self.updates, **out}

@@ -211,6 +211,10 @@ class StreamLearner:
         self.loss_steps = loss_steps
         self.grad_clip = float(grad_clip)
         self.precision = precision
+        self.lr = float(lr)
+        #: The factor on `lr` of the next updates (1: the paper's fixed rate; `agent.day.lr_scale` sets it per
+        #: update under `learn.lr_schedule: cosine`).
+        self.lr_scale = 1.0
         self.optimizer: torch.optim.Optimizer = (
             DQNRMSprop(self.online.parameters(), lr=lr, decay=rms_decay, eps=rms_eps) if optimizer == "rmsprop"
             else DQNAdam(self.online.parameters(), lr=lr))
@@ -302,6 +306,7 @@ class StreamLearner:
                 p.grad.clamp_(-self.grad_clip, self.grad_clip)
         for group in self.optimizer.param_groups:
             group["t"] = self.updates + 1  # Adam's bias correction (DQNRMSprop ignores it)
+            group["lr"] = self.lr * self.lr_scale
         self.optimizer.step()
         self.updates += 1
         metrics["grad_clamped_fraction"] = n_clamped / max(n_grad, 1)

@@ -201,8 +201,10 @@ class Campaign:
             raise UserError(f"{run.campaign_file}: unreadable frozen config ({e})") from None
         except ConfigError as e:
             raise UserError(f"{run.campaign_file}: frozen config no longer valid: {e.problems[0]}") from None
-        if cfg.to_dict() != frozen["config"]:
-            diff = describe_difference(frozen["config"], cfg.to_dict())
+        # A key added to the schema since the campaign was frozen takes its default, which by the project's
+        # convention is the behaviour before the key existed (the paper's); any other difference is refused.
+        diff = describe_difference(frozen["config"], cfg.to_dict(), ignore_added=True)
+        if diff:
             raise UserError(f"{run.campaign_file}: config schema changed since the campaign was frozen "
                             f"({'; '.join(diff[:3])})")
         if frozen.get("fork"):

@@ -36,14 +36,18 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def describe_difference(old: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
-    """Dotted keys whose values differ between two nested dicts, as 'key: old -> new'."""
+def describe_difference(old: dict[str, Any], new: dict[str, Any], prefix: str = "",
+                        ignore_added: bool = False) -> list[str]:
+    """Dotted keys whose values differ between two nested dicts, as 'key: old -> new'; with `ignore_added`,
+    not the keys that only `new` has."""
     out = []
     for k in sorted(set(old) | set(new)):
         key = f"{prefix}{k}"
+        if ignore_added and k not in old:
+            continue
         a, b = old.get(k, "<absent>"), new.get(k, "<absent>")
         if isinstance(a, dict) and isinstance(b, dict):
-            out.extend(describe_difference(a, b, key + "."))
+            out.extend(describe_difference(a, b, key + ".", ignore_added))
         elif a != b:
             out.append(f"{key}: {a!r} -> {b!r}")
     return out

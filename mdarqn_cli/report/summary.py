@@ -59,6 +59,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
     if run.get("learn.n_step", 1) > 1:
         cut = run.get("learn.n_step_cut", "none") == "exploratory"
         out.append(f"{run.get('learn.n_step')}-step returns{' cut at exploration' if cut else ''}")
+    if run.get("learn.lr_schedule", "constant") == "cosine":
+        out.append("the learning rate annealed to 0 over each day")
     if run.get("learn.gesture_cost", 0):
         out.append(f"gestures cost the learner {run.get('learn.gesture_cost'):g}")
     if run.get("agent.feature_norm", False):

@@ -64,6 +64,8 @@ def config_slice(cfg: CampaignConfig, day: int) -> dict[str, Any]:
         del learn["n_step"]
     if learn["n_step_cut"] == "none":  # and n-step returns as they were before the key
         del learn["n_step_cut"]
+    if learn["lr_schedule"] == "constant":  # and the paper's fixed learning rate
+        del learn["lr_schedule"]
     return {**agent_slice(cfg), "learn": learn, "memory_days": memory_days(cfg, day)}
 
 
@@ -124,7 +126,7 @@ def run(ctx) -> dict[str, Any]:
     day = LearningDay(agent, build_memory(ctx), passes=lc.passes, mini_buffer=lc.mini_buffer,
                       minibatch=lc.minibatch, rng=rng_for(cfg.seed, ctx.day, NAME), depth_max_mm=cfg.depth_max_mm,
                       prefetch=PREFETCH, target_sync_every=lc.target_sync_every, n_step=lc.n_step,
-                      n_step_cut=lc.n_step_cut)
+                      n_step_cut=lc.n_step_cut, lr_schedule=lc.lr_schedule)
     ckpt, metrics_path = work / CHECKPOINT, work / METRICS
     if safetensors_checkpoint(ctx, ckpt, ("progress.updates", "progress.rng"), {"progress.metrics_len": metrics_path}):
         metrics_len = restore_checkpoint(ckpt, day)
