@@ -72,6 +72,11 @@ class AgentConfig:
     #: dueling head Q = V + A - mean(A) (`networks.dueling_q`; Wang et al. 2016), so that each TD error moves the
     #: value level that all four actions share (MDARQN only).
     dueling: bool = False
+    #: 0: the paper's, the robot acts (collects, is evaluated) with the online network. H > 0: a named deviation
+    #: (README "Acting with averaged weights"): it acts with the average of the online weights over the updates,
+    #: the mean while there have been at most H updates and an exponential average of horizon H after
+    #: (`StreamLearner.weight_average`); learning and the target network stay the paper's.
+    weight_average: int = 0
 
 
 @dataclass
@@ -362,6 +367,10 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
     need(isinstance(cfg.agent.downsample, int) and not isinstance(cfg.agent.downsample, bool)
          and cfg.agent.downsample in (1, 2, 3),
          f"agent.downsample: expected 1 (the paper's full crop), 2 or 3, got {cfg.agent.downsample!r}")
+    need(isinstance(cfg.agent.weight_average, int) and not isinstance(cfg.agent.weight_average, bool)
+         and cfg.agent.weight_average >= 0,
+         f"agent.weight_average: expected 0 (act with the online network, the paper's) or a horizon in updates "
+         f">= 1, got {cfg.agent.weight_average!r}")
     need(not cfg.agent.dueling or cfg.agent.model == "mdarqn",
          "agent.dueling: only for model mdarqn (the MDQN baseline keeps the authors' head)")
     need(cfg.agent.downsample == 1 or cfg.agent.model == "mdarqn",

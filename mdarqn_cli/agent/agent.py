@@ -57,7 +57,7 @@ class DualStreamAgent:
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
                  rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop", gesture_cost: float = 0.0,
                  feature_norm: bool = False, input_norm: bool = False, fusion_weights: str = "equal",
-                 downsample: int = 1, dueling: bool = False) -> None:
+                 downsample: int = 1, dueling: bool = False, weight_average: int = 0) -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -83,6 +83,8 @@ class DualStreamAgent:
             self.config["downsample"] = int(downsample)
         if dueling:  # likewise the paper's Q head
             self.config["dueling"] = True
+        if weight_average:  # likewise the paper's acting network (the online one)
+            self.config["weight_average"] = int(weight_average)
         #: stream -> fusion weight (`agent.reliability`, set at the end of a learn day); None: 1/2 each (the
         #: paper's fusion, and a day-1 agent before its first learn day). Only a "handshake_auc" agent has them.
         self.fusion_weights = fusion_weights
@@ -101,7 +103,7 @@ class DualStreamAgent:
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer,
-                                                  gesture_cost=gesture_cost)
+                                                  gesture_cost=gesture_cost, average_updates=weight_average)
 
     # --- acting and evaluation -------------------------------------------------------------------------
 
@@ -126,7 +128,8 @@ class DualStreamAgent:
     @torch.no_grad()
     def q_values(self, obs_batch: dict[str, np.ndarray], depth_max_mm: int = DEFAULT_DEPTH_MAX_MM,
                  batch_size: int = 32) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, AttentionMaps]]:
-        """Greedy evaluation of [B, 8, 240, 320] observations with the online networks (centre crop).
+        """Greedy evaluation of [B, 8, 240, 320] observations with the acting networks (centre crop): the
+        online networks, or under `agent.weight_average` their averaged weights (`StreamLearner.acting`).
 
         Returns (fused [B, 4], stream -> step-8 Q [B, 4], stream -> attention [B, 8, 7, 7] or None).
         """
@@ -138,9 +141,10 @@ class DualStreamAgent:
             chunk = {s: frames[s][lo:lo + batch_size] for s in self.streams}
             for s in self.streams:
                 learner = self.learners[s]
-                learner.online.eval()
+                net = learner.acting
+                net.eval()
                 with learner.autocast():
-                    out = learner.online(self._inputs(chunk[s], s, depth_max_mm))
+                    out = net(self._inputs(chunk[s], s, depth_max_mm))
                 q[s].append(out.q[:, -1].float().cpu().numpy())
                 if out.attention is None:
                     att[s] = None
@@ -250,7 +254,8 @@ class DualStreamAgent:
         return Path(f"{path_prefix}_{stream}.safetensors")
 
     def save_weights(self, path_prefix: str | Path, which: str = "online") -> list[Path]:
-        """Write each stream's online (or target) weights to its own safetensors file; return the paths."""
+        """Write each stream's online (or target, or under `agent.weight_average` its averaged) weights to its own
+        safetensors file; return the paths."""
         paths = []
         for s, learner in self.learners.items():
             net = self._net(learner, which)
@@ -293,4 +298,6 @@ class DualStreamAgent:
             return learner.online
         if which == "target":
             return learner.target
-        raise ValueError(f"which must be 'online' or 'target', got {which!r}")
+        if which == "average" and learner.average is not None:
+            return learner.average
+        raise ValueError(f"which must be 'online', 'target' or (under agent.weight_average) 'average', got {which!r}")

@@ -23,6 +23,15 @@ loss_steps="all" uses all 8 steps of MDARQN (authors' DARQN code), "last" step 8
 No terminal flag: a campaign never samples an experience without a successor (the last step of a day
 is not used as s), so every target bootstraps.
 
+With `agent.weight_average` H > 0 (a named deviation, issue 11: Polyak & Juditsky 1992; for DQN, Nikishin et al.
+2018, "Improving stability in deep reinforcement learning with weight averaging") the learner also keeps an
+average of the online weights over its updates, and the robot acts with it (`StreamLearner.acting`):
+
+    theta_avg <- theta_avg + alpha_k (theta_k - theta_avg),   alpha_k = max(1 / H, 1 / k)   after update k
+
+(the mean of every update's weights while k <= H, then an exponential average of horizon H), while learning, its
+targets and the target network stay the paper's: the online network's.
+
 `StreamLearner.state()` is one stream's part of the agent's one save format (`DualStreamAgent.state()`).
 """
 
@@ -193,7 +202,7 @@ class StreamLearner:
     def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
                  grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu",
                  rms_decay: float = 0.95, rms_eps: float = 0.01, optimizer: str = "rmsprop",
-                 gesture_cost: float = 0.0) -> None:
+                 gesture_cost: float = 0.0, average_updates: int = 0) -> None:
         if loss_steps not in LOSS_STEPS:
             raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
         if precision not in PRECISIONS:
@@ -202,6 +211,8 @@ class StreamLearner:
             raise ValueError(f"gamma must be in [0, 1], got {gamma}")
         if optimizer not in OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
+        if int(average_updates) != average_updates or average_updates < 0:
+            raise ValueError(f"average_updates must be an integer >= 0, got {average_updates!r}")
         self.device = torch.device(device)
         self.online = network.to(self.device)
         self.target = copy.deepcopy(self.online)
@@ -219,6 +230,32 @@ class StreamLearner:
             DQNRMSprop(self.online.parameters(), lr=lr, decay=rms_decay, eps=rms_eps) if optimizer == "rmsprop"
             else DQNAdam(self.online.parameters(), lr=lr))
         self.updates = 0
+        #: The horizon H of the averaged weights the robot acts with (0: the paper's, it acts with `online`).
+        self.average_updates = int(average_updates)
+        #: The average of the online weights over the updates (`weight_average`); None unless H > 0.
+        self.average: nn.Module | None = None
+        if self.average_updates:
+            self.average = copy.deepcopy(self.online)
+            self.average.requires_grad_(False)
+
+    @property
+    def acting(self) -> nn.Module:
+        """The network the robot acts and is evaluated with: the averaged weights under `agent.weight_average`,
+        else (the paper's) the online network."""
+        return self.online if self.average is None else self.average
+
+    @torch.no_grad()
+    def weight_average(self) -> None:
+        """Fold the online weights after update `updates` = k into the average: alpha_k = max(1/H, 1/k)."""
+        if self.average is None:
+            return
+        alpha = max(1.0 / self.average_updates, 1.0 / max(self.updates, 1))
+        avg = self.average.state_dict()
+        for name, v in self.online.state_dict().items():
+            if avg[name].is_floating_point():
+                avg[name].lerp_(v, alpha)
+            else:
+                avg[name].copy_(v)
 
     def autocast(self) -> torch.autocast:
         """The autocast context of the forward passes (disabled for fp32)."""
@@ -309,6 +346,7 @@ class StreamLearner:
             group["lr"] = self.lr * self.lr_scale
         self.optimizer.step()
         self.updates += 1
+        self.weight_average()
         metrics["grad_clamped_fraction"] = n_clamped / max(n_grad, 1)
         metrics["update_ratio"] = update_ratios(before, dict(self.online.named_parameters()))
         return metrics
@@ -317,9 +355,10 @@ class StreamLearner:
         """This stream's part of `DualStreamAgent.state()`: a snapshot (copies, so later updates do not alter
         it) of the online and target networks, the optimizer buffers and the update counter, as a flat
         {name: contiguous CPU tensor} dict: "online.<param>", "target.<param>", "optim.g.<param>",
-        "optim.g2.<param>" (keyed by the online parameter's name) and "updates"."""
+        "optim.g2.<param>" (keyed by the online parameter's name), "updates", and under `agent.weight_average`
+        "average.<param>"."""
         out: dict[str, torch.Tensor] = {}
-        for prefix, net in (("online", self.online), ("target", self.target)):
+        for prefix, net in self._networks():
             for k, v in net.state_dict().items():
                 out[f"{prefix}.{k}"] = v.detach().cpu().contiguous().clone()
         for name, p in self.online.named_parameters():
@@ -330,11 +369,19 @@ class StreamLearner:
         out["updates"] = torch.tensor(self.updates, dtype=torch.int64)
         return out
 
+    def _networks(self) -> list[tuple[str, nn.Module]]:
+        nets = [("online", self.online), ("target", self.target)]
+        return nets if self.average is None else [*nets, ("average", self.average)]
+
     def load_state(self, flat: dict[str, torch.Tensor]) -> None:
         """Restore `state()`; training then continues bit-identically (fp32 CPU). ValueError naming the
-        first missing or unexpected keys."""
-        expected = {f"{pre}.{k}" for pre, net in (("online", self.online), ("target", self.target))
-                    for k in net.state_dict()} | {"updates"}
+        first missing or unexpected keys. Under `agent.weight_average` a state without an average (one saved
+        by a learner that acted with its online network, e.g. the day a campaign was forked from) starts the
+        average at its online weights."""
+        flat = dict(flat)
+        if self.average is not None and not any(k.startswith("average.") for k in flat):
+            flat.update({f"average.{k[len('online.'):]}": v for k, v in flat.items() if k.startswith("online.")})
+        expected = {f"{pre}.{k}" for pre, net in self._networks() for k in net.state_dict()} | {"updates"}
         names = dict(self.online.named_parameters())
         optim_keys = {k for k in flat if k.startswith("optim.")}
         missing = sorted(expected - set(flat))
@@ -343,7 +390,7 @@ class StreamLearner:
         if missing or unexpected or bad_optim:
             extra = (unexpected + bad_optim)[:3]
             raise ValueError(f"learner state: missing keys {missing[:3]}, unexpected keys {extra}")
-        for prefix, net in (("online", self.online), ("target", self.target)):
+        for prefix, net in self._networks():
             net.load_state_dict({k: flat[f"{prefix}.{k}"] for k in net.state_dict()})
         self.optimizer.state.clear()
         for name, p in names.items():

@@ -26,6 +26,8 @@ def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
         del agent["fusion_weights"]
     if agent["downsample"] == 1:  # likewise the paper's full crop
         del agent["downsample"]
+    if not agent["weight_average"]:  # likewise the paper's acting network
+        del agent["weight_average"]
     return {"agent": agent, "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
             "precision": resolved_precision(cfg), "device": cfg.device}
 
@@ -70,7 +72,7 @@ def build_agent(cfg: CampaignConfig):
                            gesture_cost=cfg.learn.gesture_cost,
                            feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
                            fusion_weights=cfg.agent.fusion_weights, downsample=cfg.agent.downsample,
-                           dueling=cfg.agent.dueling)
+                           dueling=cfg.agent.dueling, weight_average=cfg.agent.weight_average)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):

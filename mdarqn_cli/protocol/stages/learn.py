@@ -153,6 +153,8 @@ def run(ctx) -> dict[str, Any]:
         agent.set_stream_weights({m: r["weight"] for m, r in reliability.items()})
     save_agent(agent, work)
     agent.save_weights(str(work / "online"))
+    if cfg.agent.weight_average:  # the weights the robot acts with (`agent.weight_average`)
+        agent.save_weights(str(work / "average"), which="average")
     if ckpt.exists():
         ckpt.unlink()
     ok, failed = day.memory.handshake_outcomes()

@@ -1,0 +1,121 @@
+"""`agent.weight_average` (issue 11's named deviation): the robot acts with an average of the online weights over
+the updates, alpha_k = max(1/H, 1/k) after update k (Polyak & Juditsky 1992; Nikishin et al. 2018), while learning
+and the target network stay the paper's. Checked against averages computed by hand from each update's weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mdarqn_cli.agent.agent import DualStreamAgent
+from mdarqn_cli.agent.learner import StreamLearner
+from mdarqn_cli.agent.networks import make_stream
+from mdarqn_cli.config import ConfigError, resolve
+from mdarqn_cli.protocol.stages.common import agent_slice, build_agent
+
+
+def _learner(h: int) -> StreamLearner:
+    torch.manual_seed(5)
+    return StreamLearner(make_stream("mdarqn", downsample=3), lr=1e-3, gamma=0.0, average_updates=h)
+
+
+def _batches(n: int) -> list[dict[str, torch.Tensor]]:
+    g = torch.Generator().manual_seed(9)
+    return [{"s": torch.rand(2, 8, 198, 198, generator=g), "a": torch.tensor([0, 3]),
+             "r": torch.tensor([1.0, -1.0])} for _ in range(n)]
+
+
+def _weights(net: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
+@pytest.mark.parametrize("h", [2, 3])
+def test_the_average_is_the_mean_then_an_exponential_average_by_hand(h):
+    learner = _learner(h)
+    seen = []
+    for batch in _batches(4):
+        learner.update(batch)
+        seen.append(_weights(learner.online))
+    avg = _weights(learner.average)
+    for k in avg:
+        t = [w[k].double() for w in seen]
+        if h == 2:  # alpha 1, 1/2, 1/2, 1/2
+            want = ((t[0] + t[1]) / 2 + t[2]) / 2 / 2 + t[3] / 2
+        else:  # alpha 1, 1/2, 1/3 (the mean of three), then 1/3
+            want = (t[0] + t[1] + t[2]) / 3 * (2 / 3) + t[3] / 3
+        assert torch.allclose(avg[k].double(), want, atol=1e-6), k
+    assert not torch.equal(avg["q_head.weight"], seen[-1]["q_head.weight"])
+
+
+def test_learning_and_the_target_are_the_papers_and_h0_is_the_papers_learner():
+    plain, averaged = _learner(0), _learner(3)
+    assert plain.average is None and plain.acting is plain.online
+    assert averaged.acting is averaged.average
+    for batch in _batches(3):
+        assert plain.update(batch)["td_loss"] == averaged.update(batch)["td_loss"]
+    for k, v in plain.online.state_dict().items():
+        assert torch.equal(v, averaged.online.state_dict()[k])
+        assert torch.equal(plain.target.state_dict()[k], averaged.target.state_dict()[k])
+    assert not any(k.startswith("average.") for k in plain.state())
+    assert {k for k in averaged.state() if not k.startswith("average.")} == set(plain.state())
+
+
+def test_a_resumed_learner_continues_the_same_average():
+    batches = _batches(4)
+    whole = _learner(3)
+    for b in batches:
+        whole.update(b)
+    first = _learner(3)
+    for b in batches[:2]:
+        first.update(b)
+    resumed = _learner(3)
+    resumed.load_state(first.state())
+    for b in batches[2:]:
+        resumed.update(b)
+    for k, v in whole.average.state_dict().items():
+        assert torch.equal(v, resumed.average.state_dict()[k]), k
+
+
+def test_a_state_without_an_average_starts_it_at_the_online_weights():
+    plain = _learner(0)
+    plain.update(_batches(1)[0])
+    averaged = _learner(800)
+    averaged.load_state(plain.state())
+    for k, v in plain.online.state_dict().items():
+        assert torch.equal(averaged.average.state_dict()[k], v)
+    with pytest.raises(ValueError, match="unexpected keys"):
+        plain.load_state(averaged.state())  # an averaged state does not fit a paper learner
+
+
+def test_the_agent_acts_and_is_scored_with_the_averaged_weights():
+    agent = DualStreamAgent(streams=["depth"], downsample=3, lr=1e-3, gamma=0.0, weight_average=2)
+    rng = np.random.default_rng(0)
+    obs = {"depth": rng.integers(0, 4000, (3, 8, 240, 320), dtype=np.uint16)}
+    before, _, _ = agent.q_values(obs)
+    for batch in _batches(2):
+        agent.update({"depth": batch})
+    fused, per, _ = agent.q_values(obs)
+    learner = agent.learners["depth"]
+    x = agent._inputs(obs["depth"], "depth", 4000)
+    with torch.no_grad():
+        q_avg = learner.average(x).q[:, -1].numpy()
+        q_online = learner.online(x).q[:, -1].numpy()
+    assert np.allclose(per["depth"], q_avg, atol=1e-6)
+    assert not np.allclose(per["depth"], q_online, atol=1e-4)
+    assert not np.allclose(before, fused)
+    assert agent.config["weight_average"] == 2
+    with pytest.raises(ValueError, match="average"):
+        DualStreamAgent(streams=["depth"], downsample=3).save_weights("/nonexistent/x", which="average")
+
+
+def test_config_validates_it_and_the_papers_fingerprint_is_unchanged():
+    cfg = resolve("paper-sim")
+    assert cfg.agent.weight_average == 0
+    assert "weight_average" not in agent_slice(cfg)["agent"]
+    on = resolve("paper-sim", ["agent.weight_average=1600"])
+    assert agent_slice(on)["agent"]["weight_average"] == 1600
+    assert build_agent(on).learners["depth"].average_updates == 1600
+    for bad in ("-1", "true", "0.5"):
+        with pytest.raises(ConfigError, match="weight_average"):
+            resolve("paper-sim", [f"agent.weight_average={bad}"])
