@@ -119,3 +119,58 @@ def test_config_validates_it_and_the_papers_fingerprint_is_unchanged():
     for bad in ("-1", "true", "0.5"):
         with pytest.raises(ConfigError, match="weight_average"):
             resolve("paper-sim", [f"agent.weight_average={bad}"])
+
+
+def test_the_report_names_the_deviation():
+    from pathlib import Path
+
+    from mdarqn_cli.report.rundata import RunData
+    from mdarqn_cli.report.summary import paper_setting_differences
+
+    run = RunData(root=Path("x"), config=resolve("paper", ["agent.weight_average=800"]).to_dict(), days=[])
+    assert paper_setting_differences(run) == ["acting with the online weights averaged over 800 updates"]
+
+
+def test_a_campaign_collects_and_is_evaluated_with_the_averaged_weights(tmp_path):
+    """A real (smoke-sized) two-day depth campaign: the learn stage keeps the average in its state and writes it
+    beside the online weights; day 2's collection logs the Q of the averaged network, and the evaluate stage
+    scores it."""
+    import json
+
+    from safetensors.torch import load_file
+
+    from mdarqn_cli.data.logs import InteractionLogReader
+    from mdarqn_cli.evaluation.metrics import table1_metrics
+    from mdarqn_cli.protocol.stages.common import load_agent
+    from tests.cli import SMOKE, mdarqn
+
+    run = tmp_path / "avg"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), "--set", "days=2", "--set", "agent.weight_average=3",
+           "--streams", "depth")
+    mdarqn("campaign", "run", "--run", str(run), "--quiet")
+    learn = run / "day_01" / "learn"
+    state = load_file(str(learn / "state.safetensors"))
+    avg = load_file(str(learn / "average_depth.safetensors"))
+    online = load_file(str(learn / "online_depth.safetensors"))
+    assert avg.keys() == online.keys()
+    assert all(torch.equal(v, state[f"depth.average.{k}"]) for k, v in avg.items())
+    assert any(not torch.equal(v, online[k]) for k, v in avg.items())  # 4 updates: the average lags the online net
+    cfg = resolve(SMOKE, ["days=2", "agent.weight_average=3", "agent.streams=[depth]"])
+    agent = load_agent(cfg, learn / "state.safetensors")
+    reader = InteractionLogReader(run / "testset" / "testset.mcap")
+    obs = {"depth": np.stack([reader.frames(i, "depth") for i in range(len(reader))])}
+    _, per, _ = agent.q_values(obs, depth_max_mm=cfg.depth_max_mm)
+    acceptable = [list(r["oracle"]["acceptable"]) for r in reader.records()]
+    m = json.loads((run / "day_01" / "evaluate" / "metrics.json").read_text())["test"]["depth"]
+    assert m["accuracy"] == table1_metrics([int(a) for a in per["depth"].argmax(1)], acceptable)["accuracy"]
+    learner = agent.learners["depth"]
+    with torch.no_grad():
+        x = agent._inputs(obs["depth"], "depth", cfg.depth_max_mm)
+        by_hand = {"average": learner.average(x).q[:, -1].numpy(), "online": learner.online(x).q[:, -1].numpy()}
+    assert np.allclose(per["depth"], by_hand["average"], atol=1e-6)
+    assert np.abs(by_hand["average"] - by_hand["online"]).max() > 1e-4
+    day2 = InteractionLogReader(run / "day_02" / "collect" / "interactions.mcap")
+    with torch.no_grad():
+        x = agent._inputs(day2.frames(0, "depth")[None], "depth", cfg.depth_max_mm)
+        want = learner.average(x).q[0, -1].numpy()
+    assert np.allclose(day2.records()[0]["q"]["depth"], want, atol=1e-6)
