@@ -77,6 +77,10 @@ class AgentConfig:
     #: the mean while there have been at most H updates and an exponential average of horizon H after
     #: (`StreamLearner.weight_average`); learning and the target network stay the paper's.
     weight_average: int = 0
+    #: 0: the paper's. k > 0: the same deviation over days (README "Acting with averaged weights"): the robot acts
+    #: with the mean of the online weights at the end of the last k learn days (fewer on the first days;
+    #: `StreamLearner.close_day`). Not with `weight_average`.
+    average_days: int = 0
 
 
 @dataclass
@@ -371,6 +375,12 @@ def _check(cfg: CampaignConfig, problems: list[str]) -> None:
          and cfg.agent.weight_average >= 0,
          f"agent.weight_average: expected 0 (act with the online network, the paper's) or a horizon in updates "
          f">= 1, got {cfg.agent.weight_average!r}")
+    need(isinstance(cfg.agent.average_days, int) and not isinstance(cfg.agent.average_days, bool)
+         and cfg.agent.average_days >= 0,
+         f"agent.average_days: expected 0 (act with the online network, the paper's) or a number of days >= 1, "
+         f"got {cfg.agent.average_days!r}")
+    need(not (cfg.agent.weight_average and cfg.agent.average_days),
+         "agent.weight_average and agent.average_days: choose one way of averaging the acting weights")
     need(not cfg.agent.dueling or cfg.agent.model == "mdarqn",
          "agent.dueling: only for model mdarqn (the MDQN baseline keeps the authors' head)")
     need(cfg.agent.downsample == 1 or cfg.agent.model == "mdarqn",

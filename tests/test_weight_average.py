@@ -174,3 +174,105 @@ def test_a_campaign_collects_and_is_evaluated_with_the_averaged_weights(tmp_path
         x = agent._inputs(day2.frames(0, "depth")[None], "depth", cfg.depth_max_mm)
         want = learner.average(x).q[0, -1].numpy()
     assert np.allclose(day2.records()[0]["q"]["depth"], want, atol=1e-6)
+
+
+# --- agent.average_days: the mean of the last k day-end online networks ---------------------------------------
+
+
+def _days_learner(k: int) -> StreamLearner:
+    torch.manual_seed(5)
+    return StreamLearner(make_stream("mdarqn", downsample=3), lr=1e-3, gamma=0.0, average_days=k)
+
+
+def test_the_acting_weights_are_the_mean_of_the_last_k_day_ends_by_hand():
+    learner = _days_learner(3)
+    init = _weights(learner.online)
+    assert all(torch.equal(v, init[k]) for k, v in learner.acting.state_dict().items())  # day 1 acts with init
+    ends = []
+    for day_batches in (_batches(2), _batches(1), _batches(2), _batches(1)):
+        before = _weights(learner.acting)
+        for b in day_batches:
+            learner.update(b)
+        assert all(torch.equal(v, before[k]) for k, v in learner.acting.state_dict().items())  # not within a day
+        learner.close_day()
+        ends.append(_weights(learner.online))
+        want = {k: sum(e[k].double() for e in ends[-3:]) / len(ends[-3:]) for k in init}
+        for k, v in learner.acting.state_dict().items():
+            assert torch.allclose(v.double(), want[k], atol=1e-6), k
+    assert len(learner.day_ends) == 3
+
+
+def test_day_ends_survive_a_resume_and_learning_is_the_papers():
+    whole, resumed, plain = _days_learner(2), _days_learner(2), _learner(0)
+    for b in _batches(2):
+        whole.update(b)
+        plain.update(b)
+    whole.close_day()
+    resumed.load_state(whole.state())
+    assert len(resumed.day_ends) == 1
+    for b in _batches(1):
+        for learner in (whole, resumed, plain):
+            learner.update(b)
+    whole.close_day()
+    resumed.close_day()
+    for k, v in whole.acting.state_dict().items():
+        assert torch.equal(v, resumed.acting.state_dict()[k]), k
+    for k, v in plain.online.state_dict().items():
+        assert torch.equal(v, whole.online.state_dict()[k]), k
+    with pytest.raises(ValueError, match="unexpected keys"):
+        plain.load_state(whole.state())
+    with pytest.raises(ValueError, match="choose one"):
+        StreamLearner(make_stream("mdarqn", downsample=3), average_updates=800, average_days=3)
+
+
+def test_config_and_report_for_average_days():
+    from pathlib import Path
+
+    from mdarqn_cli.report.rundata import RunData
+    from mdarqn_cli.report.summary import paper_setting_differences
+
+    assert "average_days" not in agent_slice(resolve("paper-sim"))["agent"]
+    on = resolve("paper", ["agent.average_days=3"])
+    assert agent_slice(on)["agent"]["average_days"] == 3
+    assert build_agent(on).learners["depth"].average_days == 3
+    for bad in (["agent.average_days=-1"], ["agent.average_days=true"],
+                ["agent.average_days=3", "agent.weight_average=800"]):
+        with pytest.raises(ConfigError, match="average_days"):
+            resolve("paper", bad)
+    run = RunData(root=Path("x"), config=on.to_dict(), days=[])
+    assert paper_setting_differences(run) == ["acting with the mean of the last 3 day-end online networks"]
+
+
+def test_a_campaign_acts_with_the_mean_of_its_day_end_networks(tmp_path):
+    """A real three-day smoke campaign with k = 2: day 3's acting weights are the mean of the online weights
+    files that days 2 and 3 wrote, and day 3's evaluation scores them."""
+    import json
+
+    from safetensors.torch import load_file
+
+    from mdarqn_cli.data.logs import InteractionLogReader
+    from mdarqn_cli.evaluation.metrics import table1_metrics
+    from mdarqn_cli.protocol.stages.common import load_agent
+    from tests.cli import SMOKE, mdarqn
+
+    run = tmp_path / "days"
+    mdarqn("campaign", "new", str(run), "--config", str(SMOKE), "--set", "agent.average_days=2", "--streams", "depth")
+    mdarqn("campaign", "run", "--run", str(run), "--quiet")
+    online = {d: load_file(str(run / f"day_{d:02d}" / "learn" / "online_depth.safetensors")) for d in (1, 2, 3)}
+    avg = load_file(str(run / "day_03" / "learn" / "average_depth.safetensors"))
+    for k, v in avg.items():
+        assert torch.allclose(v.double(), (online[2][k].double() + online[3][k].double()) / 2, atol=1e-7), k
+    assert any(not torch.equal(v, online[3][k]) for k, v in avg.items())
+    day1 = load_file(str(run / "day_01" / "learn" / "average_depth.safetensors"))
+    assert all(torch.equal(v, online[1][k]) for k, v in day1.items())  # one day end: the day's own network
+    cfg = resolve(SMOKE, ["agent.average_days=2", "agent.streams=[depth]"])
+    agent = load_agent(cfg, run / "day_03" / "learn" / "state.safetensors")
+    reader = InteractionLogReader(run / "testset" / "testset.mcap")
+    x = agent._inputs(np.stack([reader.frames(i, "depth") for i in range(len(reader))]), "depth", cfg.depth_max_mm)
+    net = make_stream("mdarqn")
+    net.load_state_dict(avg)
+    with torch.no_grad():
+        chosen = [int(a) for a in net(x).q[:, -1].argmax(1)]
+    acceptable = [list(r["oracle"]["acceptable"]) for r in reader.records()]
+    m = json.loads((run / "day_03" / "evaluate" / "metrics.json").read_text())["test"]["depth"]
+    assert m["accuracy"] == table1_metrics(chosen, acceptable)["accuracy"]

@@ -57,7 +57,8 @@ class DualStreamAgent:
                  device: str = "cpu", precision: str = "fp32", seed: int = 0, rms_decay: float = 0.95,
                  rms_eps: float = 0.01, grad_clip: float = 5.0, optimizer: str = "rmsprop", gesture_cost: float = 0.0,
                  feature_norm: bool = False, input_norm: bool = False, fusion_weights: str = "equal",
-                 downsample: int = 1, dueling: bool = False, weight_average: int = 0) -> None:
+                 downsample: int = 1, dueling: bool = False, weight_average: int = 0,
+                 average_days: int = 0) -> None:
         streams = tuple(streams)
         if not streams or len(set(streams)) != len(streams) or not set(streams) <= set(MODALITIES):
             raise ValueError(f"streams must be distinct names from {MODALITIES}, got {streams}")
@@ -85,6 +86,8 @@ class DualStreamAgent:
             self.config["dueling"] = True
         if weight_average:  # likewise the paper's acting network (the online one)
             self.config["weight_average"] = int(weight_average)
+        if average_days:  # likewise
+            self.config["average_days"] = int(average_days)
         #: stream -> fusion weight (`agent.reliability`, set at the end of a learn day); None: 1/2 each (the
         #: paper's fusion, and a day-1 agent before its first learn day). Only a "handshake_auc" agent has them.
         self.fusion_weights = fusion_weights
@@ -103,7 +106,8 @@ class DualStreamAgent:
             self.learners[stream] = StreamLearner(net, lr=lr, gamma=gamma, loss_steps=loss_steps,
                                                   precision=precision, device=device, rms_decay=rms_decay,
                                                   rms_eps=rms_eps, grad_clip=grad_clip, optimizer=optimizer,
-                                                  gesture_cost=gesture_cost, average_updates=weight_average)
+                                                  gesture_cost=gesture_cost, average_updates=weight_average,
+                                                  average_days=average_days)
 
     # --- acting and evaluation -------------------------------------------------------------------------
 
@@ -129,7 +133,8 @@ class DualStreamAgent:
     def q_values(self, obs_batch: dict[str, np.ndarray], depth_max_mm: int = DEFAULT_DEPTH_MAX_MM,
                  batch_size: int = 32) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, AttentionMaps]]:
         """Greedy evaluation of [B, 8, 240, 320] observations with the acting networks (centre crop): the
-        online networks, or under `agent.weight_average` their averaged weights (`StreamLearner.acting`).
+        online networks, or under `agent.weight_average` / `agent.average_days` their averaged weights
+        (`StreamLearner.acting`).
 
         Returns (fused [B, 4], stream -> step-8 Q [B, 4], stream -> attention [B, 8, 7, 7] or None).
         """
@@ -182,6 +187,12 @@ class DualStreamAgent:
     def target_max_q(self, stream: str, s_next: torch.Tensor) -> torch.Tensor:
         """max_a' Q_target,t(s', a') [B, T] of one stream (see StreamLearner.target_max_q)."""
         return self.learners[stream].target_max_q(s_next)
+
+    def close_day(self) -> None:
+        """The end of a learn day (the learn stage calls it after the day's updates): under `agent.average_days`
+        every stream then acts with the mean of its last k day-end networks (`StreamLearner.close_day`)."""
+        for learner in self.learners.values():
+            learner.close_day()
 
     def set_lr_scale(self, scale: float) -> None:
         """Run every stream's next updates at `learn.lr` times `scale` (`agent.day.lr_scale`)."""
@@ -300,4 +311,5 @@ class DualStreamAgent:
             return learner.target
         if which == "average" and learner.average is not None:
             return learner.average
-        raise ValueError(f"which must be 'online', 'target' or (under agent.weight_average) 'average', got {which!r}")
+        raise ValueError("which must be 'online', 'target' or (under agent.weight_average or agent.average_days) "
+                         f"'average', got {which!r}")

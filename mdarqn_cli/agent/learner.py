@@ -30,7 +30,9 @@ average of the online weights over its updates, and the robot acts with it (`Str
     theta_avg <- theta_avg + alpha_k (theta_k - theta_avg),   alpha_k = max(1 / H, 1 / k)   after update k
 
 (the mean of every update's weights while k <= H, then an exponential average of horizon H), while learning, its
-targets and the target network stay the paper's: the online network's.
+targets and the target network stay the paper's: the online network's. With `agent.average_days` k > 0 (the same
+deviation over days, SWA's averaging of the ends of its cycles, Izmailov et al. 2018) the robot acts instead with
+the mean of the online weights at the end of the last k learn days (`close_day`).
 
 `StreamLearner.state()` is one stream's part of the agent's one save format (`DualStreamAgent.state()`).
 """
@@ -202,7 +204,7 @@ class StreamLearner:
     def __init__(self, network: nn.Module, lr: float = 2.5e-4, gamma: float = 0.99, loss_steps: str = "all",
                  grad_clip: float = 5.0, precision: str = "fp32", device: str | torch.device = "cpu",
                  rms_decay: float = 0.95, rms_eps: float = 0.01, optimizer: str = "rmsprop",
-                 gesture_cost: float = 0.0, average_updates: int = 0) -> None:
+                 gesture_cost: float = 0.0, average_updates: int = 0, average_days: int = 0) -> None:
         if loss_steps not in LOSS_STEPS:
             raise ValueError(f"loss_steps must be one of {LOSS_STEPS}, got {loss_steps!r}")
         if precision not in PRECISIONS:
@@ -213,6 +215,10 @@ class StreamLearner:
             raise ValueError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
         if int(average_updates) != average_updates or average_updates < 0:
             raise ValueError(f"average_updates must be an integer >= 0, got {average_updates!r}")
+        if int(average_days) != average_days or average_days < 0:
+            raise ValueError(f"average_days must be an integer >= 0, got {average_days!r}")
+        if average_updates and average_days:
+            raise ValueError("average_updates and average_days: choose one way of averaging the acting weights")
         self.device = torch.device(device)
         self.online = network.to(self.device)
         self.target = copy.deepcopy(self.online)
@@ -232,9 +238,14 @@ class StreamLearner:
         self.updates = 0
         #: The horizon H of the averaged weights the robot acts with (0: the paper's, it acts with `online`).
         self.average_updates = int(average_updates)
-        #: The average of the online weights over the updates (`weight_average`); None unless H > 0.
+        #: The number k of day-end online networks the robot acts with the mean of (0: the paper's).
+        self.average_days = int(average_days)
+        #: The online weights at the end of each of the last k learn days, oldest first (`close_day`).
+        self.day_ends: list[dict[str, torch.Tensor]] = []
+        #: The average of the online weights over the updates (`weight_average`) or of the last k day ends
+        #: (`close_day`); None unless H > 0 or k > 0.
         self.average: nn.Module | None = None
-        if self.average_updates:
+        if self.average_updates or self.average_days:
             self.average = copy.deepcopy(self.online)
             self.average.requires_grad_(False)
 
@@ -247,7 +258,7 @@ class StreamLearner:
     @torch.no_grad()
     def weight_average(self) -> None:
         """Fold the online weights after update `updates` = k into the average: alpha_k = max(1/H, 1/k)."""
-        if self.average is None:
+        if not self.average_updates:
             return
         alpha = max(1.0 / self.average_updates, 1.0 / max(self.updates, 1))
         avg = self.average.state_dict()
@@ -256,6 +267,24 @@ class StreamLearner:
                 avg[name].lerp_(v, alpha)
             else:
                 avg[name].copy_(v)
+
+    @torch.no_grad()
+    def close_day(self) -> None:
+        """The end of a learn day: under `agent.average_days` k, keep the online weights as a day end and set the
+        acting weights to the mean of the last k day ends (fewer on the first days)."""
+        if not self.average_days:
+            return
+        now = {k: v.detach().clone() for k, v in self.online.state_dict().items()}
+        self.day_ends = [*self.day_ends, now][-self.average_days:]
+        self._mean_of_day_ends()
+
+    def _mean_of_day_ends(self) -> None:
+        avg = self.average.state_dict()
+        for name, v in avg.items():
+            if v.is_floating_point():
+                v.copy_(torch.stack([d[name].float() for d in self.day_ends]).mean(0))
+            else:
+                v.copy_(self.day_ends[-1][name])
 
     def autocast(self) -> torch.autocast:
         """The autocast context of the forward passes (disabled for fp32)."""
@@ -355,8 +384,9 @@ class StreamLearner:
         """This stream's part of `DualStreamAgent.state()`: a snapshot (copies, so later updates do not alter
         it) of the online and target networks, the optimizer buffers and the update counter, as a flat
         {name: contiguous CPU tensor} dict: "online.<param>", "target.<param>", "optim.g.<param>",
-        "optim.g2.<param>" (keyed by the online parameter's name), "updates", and under `agent.weight_average`
-        "average.<param>"."""
+        "optim.g2.<param>" (keyed by the online parameter's name), "updates", under `agent.weight_average` or
+        `agent.average_days` "average.<param>", and under `agent.average_days` "day_end.<i>.<param>" (i = 0 the
+        oldest)."""
         out: dict[str, torch.Tensor] = {}
         for prefix, net in self._networks():
             for k, v in net.state_dict().items():
@@ -367,6 +397,8 @@ class StreamLearner:
                 out[f"optim.g.{name}"] = st["g"].cpu().contiguous().clone()
                 out[f"optim.g2.{name}"] = st["g2"].cpu().contiguous().clone()
         out["updates"] = torch.tensor(self.updates, dtype=torch.int64)
+        for i, snap in enumerate(self.day_ends):
+            out.update({f"day_end.{i}.{k}": v.cpu().contiguous().clone() for k, v in snap.items()})
         return out
 
     def _networks(self) -> list[tuple[str, nn.Module]]:
@@ -375,13 +407,16 @@ class StreamLearner:
 
     def load_state(self, flat: dict[str, torch.Tensor]) -> None:
         """Restore `state()`; training then continues bit-identically (fp32 CPU). ValueError naming the
-        first missing or unexpected keys. Under `agent.weight_average` a state without an average (one saved
-        by a learner that acted with its online network, e.g. the day a campaign was forked from) starts the
-        average at its online weights."""
+        first missing or unexpected keys. Under `agent.weight_average` or `agent.average_days` a state without an
+        average (one saved by a learner that acted with its online network, e.g. the day a campaign was forked
+        from) starts the average at its online weights, with no day ends."""
         flat = dict(flat)
         if self.average is not None and not any(k.startswith("average.") for k in flat):
             flat.update({f"average.{k[len('online.'):]}": v for k, v in flat.items() if k.startswith("online.")})
-        expected = {f"{pre}.{k}" for pre, net in self._networks() for k in net.state_dict()} | {"updates"}
+        n_day_ends = len({k.split(".", 2)[1] for k in flat if k.startswith("day_end.")}) if self.average_days else 0
+        net_keys = list(self.online.state_dict())
+        expected = ({f"{pre}.{k}" for pre, net in self._networks() for k in net.state_dict()} | {"updates"}
+                    | {f"day_end.{i}.{k}" for i in range(n_day_ends) for k in net_keys})
         names = dict(self.online.named_parameters())
         optim_keys = {k for k in flat if k.startswith("optim.")}
         missing = sorted(expected - set(flat))
@@ -399,4 +434,6 @@ class StreamLearner:
                 g2 = torch.empty_like(p).copy_(flat[f"optim.g2.{name}"])
                 self.optimizer.state[p] = {"g": g, "g2": g2}
         self.updates = int(flat["updates"])
+        self.day_ends = [{k: flat[f"day_end.{i}.{k}"].clone() for k in net_keys} for i in range(n_day_ends)]
+        self.day_ends = self.day_ends[-self.average_days:] if self.average_days else []
 

@@ -74,6 +74,8 @@ def paper_setting_differences(run: RunData) -> list[str]:
         out.append("a dueling Q head")
     if run.get("agent.weight_average", 0):
         out.append(f"acting with the online weights averaged over {run.get('agent.weight_average'):,} updates")
+    if run.get("agent.average_days", 0):
+        out.append(f"acting with the mean of the last {run.get('agent.average_days')} day-end online networks")
     if run.get("agent.fusion_weights", "equal") != "equal" and len(run.streams) > 1:
         out.append("streams fused by their handshake AUC")
     if run.get("policy.exploration", "uniform") == "cyclic":

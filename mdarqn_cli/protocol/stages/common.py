@@ -26,8 +26,9 @@ def agent_slice(cfg: CampaignConfig) -> dict[str, Any]:
         del agent["fusion_weights"]
     if agent["downsample"] == 1:  # likewise the paper's full crop
         del agent["downsample"]
-    if not agent["weight_average"]:  # likewise the paper's acting network
-        del agent["weight_average"]
+    for key in ("weight_average", "average_days"):
+        if not agent[key]:  # likewise the paper's acting network
+            del agent[key]
     return {"agent": agent, "seed": cfg.seed, "depth_max_mm": cfg.depth_max_mm,
             "precision": resolved_precision(cfg), "device": cfg.device}
 
@@ -72,7 +73,8 @@ def build_agent(cfg: CampaignConfig):
                            gesture_cost=cfg.learn.gesture_cost,
                            feature_norm=cfg.agent.feature_norm, input_norm=cfg.agent.input_norm,
                            fusion_weights=cfg.agent.fusion_weights, downsample=cfg.agent.downsample,
-                           dueling=cfg.agent.dueling, weight_average=cfg.agent.weight_average)
+                           dueling=cfg.agent.dueling, weight_average=cfg.agent.weight_average,
+                           average_days=cfg.agent.average_days)
 
 
 def load_agent(cfg: CampaignConfig, state: Path | None):

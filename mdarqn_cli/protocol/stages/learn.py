@@ -145,6 +145,7 @@ def run(ctx) -> dict[str, Any]:
                 os.fsync(mf.fileno())
                 save_checkpoint(ckpt, day, mf.tell())
                 crash_point(NAME, ctx.day)
+    agent.close_day()  # under agent.average_days: the acting weights become the mean of the last day ends
     reliability = {}
     if cfg.agent.fusion_weights == "handshake_auc" and len(streams) > 1:
         from mdarqn_cli.agent.reliability import stream_reliability
@@ -153,7 +154,7 @@ def run(ctx) -> dict[str, Any]:
         agent.set_stream_weights({m: r["weight"] for m, r in reliability.items()})
     save_agent(agent, work)
     agent.save_weights(str(work / "online"))
-    if cfg.agent.weight_average:  # the weights the robot acts with (`agent.weight_average`)
+    if cfg.agent.weight_average or cfg.agent.average_days:  # the weights the robot acts with
         agent.save_weights(str(work / "average"), which="average")
     if ckpt.exists():
         ckpt.unlink()
