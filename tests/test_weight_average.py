@@ -4,6 +4,8 @@ and the target network stay the paper's. Checked against averages computed by ha
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -131,6 +133,10 @@ def test_the_report_names_the_deviation():
     assert paper_setting_differences(run) == ["acting with the online weights averaged over 800 updates"]
 
 
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="runs a smoke campaign end to end (about 25-35 s on 2 cores; in the slow tier since "
+                           "2026-12-25, when the default tier reached 568 s of its 10 minutes); set MDARQN_SLOW=1 "
+                           "(CI runs it)")
 def test_a_campaign_collects_and_is_evaluated_with_the_averaged_weights(tmp_path):
     """A real (smoke-sized) two-day depth campaign: the learn stage keeps the average in its state and writes it
     beside the online weights; day 2's collection logs the Q of the averaged network, and the evaluate stage
@@ -243,6 +249,10 @@ def test_config_and_report_for_average_days():
     assert paper_setting_differences(run) == ["acting with the mean of the last 3 day-end online networks"]
 
 
+@pytest.mark.skipif(os.environ.get("MDARQN_SLOW") != "1",
+                    reason="runs a smoke campaign end to end (about 25-35 s on 2 cores; in the slow tier since "
+                           "2026-12-25, when the default tier reached 568 s of its 10 minutes); set MDARQN_SLOW=1 "
+                           "(CI runs it)")
 def test_a_campaign_acts_with_the_mean_of_its_day_end_networks(tmp_path):
     """A real three-day smoke campaign with k = 2: day 3's acting weights are the mean of the online weights
     files that days 2 and 3 wrote, and day 3's evaluation scores them."""
